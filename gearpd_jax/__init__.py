@@ -19,7 +19,13 @@ Public API (all SI units unless a name says otherwise):
   :func:`equivalent_mass`, :func:`mass_eq10`, :func:`mass_table5`,
   :func:`mass_from_frequencies`, :func:`stiffness_from_frequency`;
 * closed forms: :func:`hertz_contact_time`, :func:`hertz_peak_overlap`,
-  :func:`hertz_peak_force`, :func:`damping_beta`, :func:`particle_count`.
+  :func:`hertz_peak_force`, :func:`damping_beta`, :func:`particle_count`;
+* figures (each returns a matplotlib ``Figure``; the notebooks and ``gearpd ... --plot`` use
+  them): :func:`plot_carrier_params` (Fig. 7), :func:`plot_gear_dynamics` (Figs. 9–11),
+  :func:`plot_mesh_stiffness`, :func:`plot_load_classes` (Fig. 12),
+  :func:`plot_particle_bed` (Fig. 14), :func:`plot_particle_snapshots` (Fig. 15);
+* outputs: :func:`write_outputs` (result.json, energy.csv, VTK snapshots),
+  :func:`write_vtk` (one legacy-VTK particle snapshot for ParaView).
 """
 
 import jax as _jax
@@ -73,7 +79,18 @@ from ._mesh_stiffness import (  # noqa: E402
     mesh_stiffness as mesh_stiffness,
 )
 from ._model import Model as Model  # noqa: E402
-from ._plot import plot_carrier_params as plot_carrier_params  # noqa: E402
+from ._io import (  # noqa: E402
+    write_outputs as write_outputs,
+    write_vtk as write_vtk,
+)
+from ._plot import (  # noqa: E402
+    plot_carrier_params as plot_carrier_params,
+    plot_gear_dynamics as plot_gear_dynamics,
+    plot_load_classes as plot_load_classes,
+    plot_mesh_stiffness as plot_mesh_stiffness,
+    plot_particle_bed as plot_particle_bed,
+    plot_particle_snapshots as plot_particle_snapshots,
+)
 from ._packing import particle_count as particle_count, random_packing as random_packing  # noqa: E402
 from ._torsional import (  # noqa: E402
     LOAD_CLASSES as LOAD_CLASSES,

@@ -14,21 +14,9 @@ import math
 import os
 import sys
 
-DEG = 180.0 / math.pi
+from ._paper import ADAMS_600RPM as PAPER_600RPM  # the paper's Adams values (°/s, °/s²)
 
-#: The paper's Adams results at 600 rpm (Xiao et al. 2016, Sec. 3.2-3.3), °/s and °/s².
-PAPER_600RPM = {
-    3: {
-        "mean_speed_deg_s": 3587.9,
-        "speed_range_deg_s": [3505.0, 3640.0],
-        "mean_abs_accel_deg_s2": 9.04e5,
-    },
-    7: {
-        "mean_speed_deg_s": 3598.6,
-        "speed_range_deg_s": [3470.0, 3830.0],
-        "mean_abs_accel_deg_s2": 1.04e6,
-    },
-}
+DEG = 180.0 / math.pi
 
 
 def add_subparsers(subparsers) -> None:
@@ -87,6 +75,16 @@ def add_subparsers(subparsers) -> None:
         metavar="DIR",
         help="write excitation.csv (time series, SI units), excitation.png and summary.json "
         "into DIR (created if missing; default: write nothing)",
+    )
+    ex.add_argument(
+        "--plot",
+        type=str,
+        default=None,
+        metavar="FILE.png",
+        help="write the figure of notebook 02 (gearpd_jax.plot_gear_dynamics): driven-gear "
+        "speed (rad/s, with °/s) and angular acceleration (rad/s², with °/s²) from rest and over "
+        "the last mesh period, with the paper's Adams values at 600 rpm, classes 3 and 7 "
+        "(default: no figure)",
     )
     ex.set_defaults(func=run_excitation)
 
@@ -227,7 +225,6 @@ def _write_outputs(out: str, summary: dict, sol) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
     import numpy as np
 
     os.makedirs(out, exist_ok=True)
@@ -249,30 +246,31 @@ def _write_outputs(out: str, summary: dict, sol) -> None:
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(summary, f, indent=2)
 
-    t = arr[:, 0]
-    t0 = summary["steady_window_s"][0]
-    period = summary["mesh_period_s"] or (t[-1] - t0)
-    zoom = (t >= t0) & (t <= t0 + 2 * period)
-    fig, ax = plt.subplots(3, 1, figsize=(8, 9), constrained_layout=True)
-    ax[0].plot(t, arr[:, 2] * DEG, lw=0.6, label="driven")
-    ax[0].plot(t, arr[:, 7] * DEG, lw=0.8, ls="--", label="driving")
-    ax[0].set(
-        xlabel="t (s)",
-        ylabel="speed (°/s)",
-        title=(
-            f"{summary['rpm']:g} rpm, load class {summary['load_class']} "
-            f"({summary['load_torque_N_m']:g} N·m), preset {summary['preset']}"
-        ),
+    write_plot(os.path.join(out, "excitation.png"), summary, sol)
+
+
+def write_plot(path: str, summary: dict, sol) -> None:
+    """The notebook-02 figure (:func:`gearpd_jax.plot_gear_dynamics`) of one solve, as PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ._plot import plot_gear_dynamics
+    from ._torsional import preset as make_preset
+
+    fig = plot_gear_dynamics(
+        {summary["load_class"]: sol},
+        summary["rpm"],
+        make_preset(summary["preset"]).gear,
+        steady_from=summary["steady_window_s"][0],
+        paper=summary["preset"] == "xiao2016",
     )
-    ax[0].legend()
-    ax[1].plot(t[zoom], arr[zoom, 2] * DEG, lw=0.8)
-    ax2 = ax[1].twinx()
-    ax2.plot(t[zoom], arr[zoom, 6], lw=0.6, color="0.6")
-    ax2.set_ylabel("mesh stiffness (N/m)")
-    ax[1].set(xlabel="t (s)", ylabel="driven speed (°/s)", title="two steady mesh periods")
-    ax[2].plot(t[zoom], arr[zoom, 3] * DEG, lw=0.8)
-    ax[2].set(xlabel="t (s)", ylabel="angular acceleration (°/s²)")
-    fig.savefig(os.path.join(out, "excitation.png"), dpi=120)
+    fig.suptitle(f"gear excitation, preset {summary['preset']}", fontsize=9)
+    d = os.path.dirname(path)
+    if d:
+        os.makedirs(d, exist_ok=True)
+    fig.savefig(path, dpi=120)
     plt.close(fig)
 
 
@@ -294,6 +292,8 @@ def run_excitation(args) -> int:
     summary, sol, _ = excitation_summary(rpm, load_class, args.preset, t_end, steady_from)
     if args.out:
         _write_outputs(args.out, summary, sol)
+    if args.plot:
+        write_plot(args.plot, summary, sol)
     if args.json:
         json.dump(summary, sys.stdout)
         sys.stdout.write("\n")
@@ -328,6 +328,8 @@ def run_excitation(args) -> int:
         )
     if args.out:
         lines.append(f"  wrote {os.path.join(args.out, 'excitation.csv')} and excitation.png")
+    if args.plot:
+        lines.append(f"  wrote {args.plot}")
     print("\n".join(lines))
     return 0
 

@@ -12,3 +12,18 @@ TABLE5_RPM = (200, 400, 600, 800, 1000, 1200)
 TABLE5_ME_KG = (1.9496, 2.2594, 2.4692, 2.5790, 2.5890, 2.4990)
 TABLE5_KE_N_PER_M = tuple(1e3 * v for v in (4.5942, 6.3852, 8.1959, 8.9909, 7.7349, 3.3924))
 TABLE5_CE_N_S_PER_M = (0.1850, 0.2401, 0.2896, 0.2988, 0.2329, 0.0572)
+
+#: Driven-gear motion at 600 rpm from the paper's Adams model (Sec. 3.2–3.3, Figs. 9–11), by load
+#: class: mean speed (°/s), the speed range within one mesh period (°/s), mean |α| (°/s²).
+ADAMS_600RPM = {
+    3: {
+        "mean_speed_deg_s": 3587.9,
+        "speed_range_deg_s": [3505.0, 3640.0],
+        "mean_abs_accel_deg_s2": 9.04e5,
+    },
+    7: {
+        "mean_speed_deg_s": 3598.6,
+        "speed_range_deg_s": [3470.0, 3830.0],
+        "mean_abs_accel_deg_s2": 1.04e6,
+    },
+}

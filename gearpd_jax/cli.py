@@ -64,6 +64,13 @@ def _add_simulate(sub):
                    "with underscores); command-line options override it")
     p.add_argument("--out", metavar="DIR", help="write result.json, energy.csv and particle VTK snapshots")
     p.add_argument("--json", action="store_true", help="print only the result object on stdout")
+    p.add_argument("--plot", metavar="FILE.png",
+                   help="write the figure of notebook 03 (gearpd_jax.plot_particle_snapshots): "
+                   "the hole seen from the side (mm; x radially outward, z along the gear "
+                   "axis) at 8 instants over the last mesh period of a 24-tooth gear at --rpm, "
+                   "particles coloured by their kinetic energy relative to the gear (J); the "
+                   "compiled chunks are shortened to 1/8 mesh period to take the snapshots "
+                   "(default: no figure)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_simulate)
 
@@ -115,16 +122,59 @@ def _cmd_simulate(args) -> int:
     from ._io import write_outputs  # noqa: PLC0415
     from ._simulate import simulate  # noqa: PLC0415
 
-    res = simulate(cfg, progress=not args.no_progress, snapshots=8 if args.out else 0)
+    if args.plot:
+        chunk_steps, n_snap = snapshot_schedule(cfg, PLOT_SNAPSHOTS)
+        res = simulate(cfg, progress=not args.no_progress, snapshots=n_snap,
+                       chunk_steps=chunk_steps)
+    else:
+        res = simulate(cfg, progress=not args.no_progress, snapshots=8 if args.out else 0)
     if args.out:
         paths = write_outputs(args.out, res)
         print(f"gearpd: wrote {len(paths)} files to {args.out}", file=sys.stderr)
+    if args.plot:
+        _write_snapshot_plot(args.plot, res)
+        print(f"gearpd: wrote {args.plot}", file=sys.stderr)
     if args.json:
         json.dump(res.summary, sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
         _print_summary(res.summary)
     return 0
+
+
+PLOT_SNAPSHOTS = 8  # snapshots per mesh period in ``--plot``
+
+
+def snapshot_schedule(cfg, per_period: int = PLOT_SNAPSHOTS) -> tuple[int, int]:
+    """(chunk_steps, snapshots) for :func:`simulate` that keep a snapshot every
+    1/``per_period`` of a mesh period (24 teeth at ``cfg.rpm``) over the whole measured window."""
+    import math
+
+    from ._simulate import characteristic_speed, time_step_bounds
+
+    dt = cfg.dt if cfg.dt is not None else time_step_bounds(cfg, characteristic_speed(cfg))[0]
+    period = 60.0 / (24 * cfg.rpm) if cfg.rpm > 0 else cfg.duration
+    chunk = max(1, round(period / per_period / dt))
+    return chunk, max(per_period, math.ceil(cfg.duration / (chunk * dt)) + 1)
+
+
+def _write_snapshot_plot(path: str, res) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ._plot import plot_particle_snapshots
+
+    fig = plot_particle_snapshots(res, n=PLOT_SNAPSHOTS)
+    s = res.summary
+    fig.suptitle(f"{s['n_particles']} spheres of {s['diameter_mm']:g} mm, {s['rpm']:g} rpm, "
+                 f"excitation {s['excitation']}, load class {s['load_class']}", fontsize=9)
+    d = os.path.dirname(path)
+    if d:
+        os.makedirs(d, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 def make_parser() -> argparse.ArgumentParser:

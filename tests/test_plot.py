@@ -1,0 +1,176 @@
+"""The plotting module: each figure draws the data it is given, and ``--plot`` writes a PNG."""
+
+import json
+import math
+import types
+
+import matplotlib
+import numpy as np
+import pytest
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+import gearpd_jax as gp
+from gearpd_jax import _paper
+from gearpd_jax.cli import main, snapshot_schedule
+
+DEG = 180.0 / math.pi
+RPM = 600.0
+PERIOD = 60.0 / (24 * RPM)
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    yield
+    plt.close("all")
+
+
+def _solution(t_end=0.02, dt=1e-5, load=1.0):
+    """A synthetic torsional solution with distinct, known signals."""
+    ts = np.arange(0.0, t_end + 1e-12, dt)
+    w = 62.83 + load * 0.5 * np.sin(2 * np.pi * 3000 * ts)
+    a = load * 0.5 * 2 * np.pi * 3000 * np.cos(2 * np.pi * 3000 * ts)
+    k = 4e8 + 1e8 * np.sign(np.sin(2 * np.pi * 240 * ts))
+    return gp.TorsionalSolution(ts, np.cumsum(w) * dt, w, a, load * 1e-6 * (1 + 0.1 * ts),
+                                1000.0 * load + 0 * ts, k, np.full_like(ts, 62.83),
+                                num_steps=np.asarray(10))
+
+
+def test_gear_dynamics_draws_the_solution_and_the_papers_numbers():
+    sols = {3: _solution(load=1.0), 7: _solution(load=2.0)}
+    fig = gp.plot_gear_dynamics(sols, RPM, steady_from=0.01)
+    axes = np.array(fig.axes).reshape(-1)
+    main_axes = [ax for ax in axes if ax.get_ylabel() and "(°" not in ax.get_ylabel()]
+    assert len(main_axes) == 8  # 2 rows x 4 columns (secondary degree axes apart)
+    for row, (lc, sol) in enumerate(sols.items()):
+        full, zoom, acc, acc_zoom = main_axes[4 * row: 4 * row + 4]
+        np.testing.assert_array_equal(full.lines[0].get_ydata(), np.asarray(sol.omega))
+        np.testing.assert_array_equal(full.lines[1].get_ydata(), np.asarray(sol.driving_omega))
+        np.testing.assert_array_equal(acc.lines[0].get_ydata(), np.asarray(sol.alpha))
+        t = zoom.lines[0].get_xdata()
+        assert t[-1] == pytest.approx(0.02) and t[-1] - t[0] == pytest.approx(PERIOD, abs=1e-5)
+        np.testing.assert_array_equal(zoom.lines[0].get_ydata(), np.asarray(sol.omega)[-len(t):])
+        # the paper's mean speed and mean |α| (rad/s, rad/s²) are drawn at 600 rpm
+        ref = _paper.ADAMS_600RPM[lc]
+        levels = {round(float(ln.get_ydata()[0]), 9) for ln in zoom.lines[1:]}
+        assert round(ref["mean_speed_deg_s"] / DEG, 9) in levels
+        levels = {round(float(ln.get_ydata()[0]), 6) for ln in acc_zoom.lines[1:]}
+        assert round(ref["mean_abs_accel_deg_s2"] / DEG, 6) in levels
+        steady = np.asarray(sol.ts) >= 0.01
+        assert round(float(np.mean(np.abs(np.asarray(sol.alpha)[steady]))), 6) in levels
+    # no paper overlay at another speed
+    fig = gp.plot_gear_dynamics({3: _solution()}, 1200.0, steady_from=0.01)
+    zoom = next(ax for ax in fig.axes if ax.get_title().startswith("one mesh period"))
+    assert len(zoom.lines) == 2  # ours and our mean only
+
+
+def test_mesh_stiffness_plot_draws_k_dte_and_the_iso_levels():
+    gear = gp.GearPair()
+    sol = _solution()
+    fig = gp.plot_mesh_stiffness(sol, RPM, gear, periods=2)
+    ax_k, ax_x, ax_s = fig.axes
+    n = len(ax_k.lines[0].get_ydata())
+    assert n == len(ax_x.lines[0].get_ydata())
+    assert ax_k.lines[0].get_xdata()[-1] - ax_k.lines[0].get_xdata()[0] == pytest.approx(
+        2 * PERIOD, abs=1e-5)
+    np.testing.assert_array_equal(ax_k.lines[0].get_ydata(), np.asarray(sol.stiffness)[-n:])
+    np.testing.assert_allclose(ax_x.lines[0].get_ydata(), 1e6 * np.asarray(sol.dte)[-n:])
+    # the sharp ISO curve takes exactly the two levels c'b (single) and 1.75 c'b (double contact)
+    c_prime_b = float(gp.iso_stiffness(gear)[0]) * float(gear.face_width)
+    iso_sharp = ax_s.lines[2].get_ydata()
+    np.testing.assert_allclose(np.unique(np.round(iso_sharp / c_prime_b, 9)), [1.0, 1.75])
+
+
+def test_load_classes_plot():
+    rows = {lc: {"mean_abs_accel": 1e4 * lc, "speed_min": 60.0, "speed_max": 60.0 + lc}
+            for lc in range(1, 8)}
+    fig = gp.plot_load_classes({"test": rows})
+    ax_a, ax_w = [ax for ax in fig.axes if ax.get_yscale() == "log"][:2]
+    np.testing.assert_allclose(ax_a.lines[0].get_ydata(), [1e4 * lc for lc in range(1, 8)])
+    np.testing.assert_allclose(ax_w.lines[0].get_ydata(), np.arange(1, 8))
+    np.testing.assert_allclose(ax_w.lines[1].get_ydata(), [135 / DEG, 360 / DEG])  # paper
+
+
+def _fake_result(n=5, snaps=10):
+    rng = np.random.default_rng(1)
+    model = types.SimpleNamespace(radius=np.full(n, 1.5e-3), mass=np.full(n, 1.1e-4),
+                                  cavity=gp.Cavity(7.5e-3, 30e-3))
+    shots = [(0.01 + 5e-4 * i, rng.uniform(-4e-3, 4e-3, (n, 3)), rng.normal(size=(n, 3)))
+             for i in range(snaps)]
+    rec = {"t": np.linspace(0, 1e-3, 4), "kinetic": np.ones(4), "dissip_normal": np.arange(4.0),
+           "dissip_tangential": np.zeros(4), "dissip_rolling": np.zeros(4)}
+    return types.SimpleNamespace(snapshots=shots, model=model, records=rec)
+
+
+def test_particle_snapshots_colour_by_kinetic_energy():
+    res = _fake_result()
+    fig = gp.plot_particle_snapshots(res, n=4, view="xy")
+    panels = [ax for ax in fig.axes if ax.get_title().startswith("+")]
+    assert len(panels) == 4
+    for ax, (t, pos, vel) in zip(panels, res.snapshots[-4:]):
+        coll = ax.collections[0]
+        order = np.argsort(pos[:, 2])
+        ke = 0.5 * 1.1e-4 * np.sum(vel**2, axis=1)[order]
+        np.testing.assert_allclose(coll.get_array(), np.clip(ke, coll.norm.vmin, None))
+        # discs at the particle centres (mm), of the particle radius
+        v = [path.vertices for path in coll.get_paths()]
+        centres = np.array([(q.max(0) + q.min(0)) / 2 for q in v])
+        np.testing.assert_allclose(centres, 1e3 * pos[order, :2], atol=1e-9)
+        np.testing.assert_allclose([np.ptp(q[:, 0]) / 2 for q in v], 1.5, rtol=1e-6)
+        assert ax.get_title() == f"+{1e3 * (t - res.snapshots[-4][0]):.2f} ms"
+    fig = gp.plot_particle_snapshots(res)  # side view, the last 8
+    assert len([ax for ax in fig.axes if ax.get_title().startswith("+")]) == 8
+    with pytest.raises(ValueError, match="view"):
+        gp.plot_particle_snapshots(res, view="yz")
+
+
+def test_particle_bed_histogram_counts_every_centre():
+    res = _fake_result(n=5, snaps=10)
+    fig = gp.plot_particle_bed(res)
+    hist = next(ax for ax in fig.axes if ax.get_xlabel().startswith("radial coordinate"))
+    assert sum(p.get_height() for p in hist.patches) == 50
+    xs = np.concatenate([p[:, 0] for _, p, _ in res.snapshots])
+    assert f"{1e3 * xs.mean():+.2f} mm" in hist.get_title()
+
+
+def test_snapshot_schedule_is_eight_per_mesh_period():
+    cfg = gp.SimulationConfig(dt=1e-6, duration=0.01, rpm=600.0)
+    chunk, n = snapshot_schedule(cfg)
+    assert chunk * 1e-6 == pytest.approx(PERIOD / 8, rel=1e-3)
+    assert n >= 0.01 / (chunk * 1e-6)
+
+
+def test_excitation_plot_option_writes_the_png(tmp_path, capsys):
+    png = tmp_path / "fig" / "exc.png"
+    # the arguments of test_cli_gear's run (one compilation for both in a session)
+    assert main(["excitation", "--rpm", "600", "--load-class", "3", "--plot", str(png)]) == 0
+    assert "wrote" in capsys.readouterr().out
+    assert png.stat().st_size > 20_000
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_simulate_plot_option_writes_the_png(tmp_path, capsys, monkeypatch):
+    # The DEM itself runs in notebook 03's test; here a stand-in result checks the wiring: the
+    # snapshot schedule reaches simulate() and the figure is drawn from what it returns.
+    import gearpd_jax._simulate as sim
+
+    seen = {}
+
+    def fake_simulate(cfg, *, progress, snapshots, chunk_steps=20000):
+        seen.update(cfg=cfg, snapshots=snapshots, chunk_steps=chunk_steps)
+        res = _fake_result(n=6, snaps=snapshots)
+        res.summary = {"n_particles": 6, "diameter_mm": cfg.diameter_mm, "rpm": cfg.rpm,
+                       "excitation": cfg.excitation, "load_class": cfg.load_class}
+        return res
+
+    monkeypatch.setattr(sim, "simulate", fake_simulate)
+    png = tmp_path / "sim.png"
+    argv = ["simulate", "--diameter-mm", "5", "--dt", "1e-6", "--duration", "0.01",
+            "--no-progress", "--json", "--plot", str(png)]
+    assert main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["n_particles"] == 6
+    assert (seen["chunk_steps"], seen["snapshots"]) == snapshot_schedule(seen["cfg"])
+    assert seen["chunk_steps"] * 1e-6 == pytest.approx(PERIOD / 8, rel=1e-3)
+    assert png.stat().st_size > 10_000
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
