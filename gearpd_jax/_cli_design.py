@@ -20,7 +20,7 @@ def run_sweep(args) -> int:
         rows = sweep(args.out, rpms, ds, fill=args.fill, restitution=args.restitution,
                      load_class=args.load_class, excitation=args.excitation or default_excitation(),
                      holes=args.holes, seeds=args.seeds, settle=args.settle, duration=args.duration,
-                     config=cfg, progress=not args.no_progress)
+                     config=cfg, progress=not args.no_progress, batch=not args.no_batch)
     except ValueError as e:
         name, _, rest = str(e).partition(":")
         flag = {"rpm": "--rpm", "diameters_mm": "--diameters-mm", "seeds": "--seeds",
@@ -50,7 +50,8 @@ def add_subparsers(subparsers) -> None:
 
     sw = subparsers.add_parser("sweep", help="resumable speed × diameter sweep to CSV",
                                description="Ensemble dissipation for every (rpm, diameter) case; "
-                                           "rows appended as cases finish; reruns resume.")
+                                           "each diameter's speeds run as one batch, rows appended "
+                                           "as each batch finishes; reruns resume.")
     sw.add_argument("--rpm", default="200:1200:200", help="speeds, start:stop:step or a,b,c")
     sw.add_argument("--diameters-mm", default="1:9:1", help="diameters (mm), start:stop:step or a,b,c")
     sw.add_argument("--load-class", type=int, default=4, help="load class 1–7")
@@ -64,4 +65,7 @@ def add_subparsers(subparsers) -> None:
     sw.add_argument("--hole-depth-mm", type=float, default=None, help="hole depth (default 30 mm)")
     sw.add_argument("--out", required=True, help="CSV file (appended; resumed if it exists)")
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
+    sw.add_argument("--no-batch", action="store_true",
+                    help="case by case at each speed's own dt (default: each diameter's speeds as "
+                         "one compiled batch, sharded over all JAX devices)")
     sw.set_defaults(func=run_sweep)

@@ -37,6 +37,7 @@ members are evaluated as one ``vmap`` (see :func:`member_dissipation`).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import NamedTuple
 
@@ -148,8 +149,15 @@ def _rsa(n, r_excl, radius, hole_radius, hole_depth, rng, candidates=200_000):
         ph = rng.uniform(0, 2 * np.pi, batch)
         cand = np.stack([rr * np.cos(ph), rr * np.sin(ph), rng.uniform(-zmax, zmax, batch)], 1)
         drawn += batch
+        # Candidates too close to a point accepted before this batch are rejected in one
+        # vectorised test; the survivors are then checked in order against the points accepted
+        # within the batch (the same acceptances as a one-by-one loop).
+        if k:
+            d2 = np.min(np.sum((cand[:, None, :] - acc[None, :k]) ** 2, axis=-1), axis=1)
+            cand = cand[d2 >= (2 * r_excl) ** 2]
+        k0 = k
         for c in cand:
-            if k == 0 or np.min(np.sum((acc[:k] - c) ** 2, axis=1)) >= (2 * r_excl) ** 2:
+            if k == k0 or np.min(np.sum((acc[k0:k] - c) ** 2, axis=1)) >= (2 * r_excl) ** 2:
                 acc[k] = c
                 k += 1
                 if k == n:
@@ -207,7 +215,8 @@ class Prepared(NamedTuple):
     ``model``: template Model (statics, dt, excitation) with ``n_slots`` slots; ``pos``:
     packings (S, n_slots, 3); ``angles`` (H,) hole angles; ``pairs``: pair-list template;
     ``settle_blocks``, ``meas_blocks``: block counts; ``hole_radius``, ``hole_depth``,
-    ``bed_fraction``: for the continuous count."""
+    ``bed_fraction``: for the continuous count; ``n_cap``: the count cap (the number of
+    spheres the packing generator places, ``inf`` when the designs' counts fit)."""
 
     model: object
     pos: jnp.ndarray
@@ -220,31 +229,92 @@ class Prepared(NamedTuple):
     bed_fraction: float
     mesh_period: float
     measured_time: float
+    n_cap: float = math.inf
+
+
+@functools.lru_cache(maxsize=64)
+def _packings(n_slots: int, r_pack: float, hole_r: float, depth: float, seeds: tuple,
+              explicit: bool):
+    """Nested packings (S, n, 3) for ``seeds`` and the cap (``inf`` if not capped).
+
+    The count rule: when the generator (:func:`nested_packing` and its fallbacks) cannot place
+    ``n_slots`` spheres for every seed, the slots are capped at the largest smaller count it
+    places for every seed (unless the slot count was asked for explicitly: then the
+    generator's ``ValueError`` naming ``fill``)."""
+    try:
+        pos = np.stack([nested_packing(n_slots, r_pack, hole_r, depth, seed=s) for s in seeds])
+        return _frozen(pos), math.inf
+    except ValueError:
+        if explicit:
+            raise
+    for n in range(n_slots - 1, 0, -1):
+        try:
+            pos = np.stack([nested_packing(n, r_pack, hole_r, depth, seed=s) for s in seeds])
+        except ValueError:
+            continue
+        return _frozen(pos), float(n)
+    raise ValueError(f"diameter: a sphere of {2e3 * r_pack:.3g} mm does not fit in the hole "
+                     f"({2e3 * hole_r:.3g} mm × {1e3 * depth:.3g} mm)")
+
+
+def _frozen(a):
+    a.setflags(write=False)
+    return a
+
+
+def _template_model(cfg: SimulationConfig, n_slots: int, table_dt: float | None):
+    """The Model of ``cfg`` with ``n_slots`` slots (no packing is generated here; the gear's
+    kinematics table on a ``table_dt`` grid when given, so tables of several speeds stack)."""
+    gear_table = cfg.excitation == "gear" and table_dt is not None
+    model, _, _ = build(cfg.replace(excitation="none") if gear_table else cfg, n_particles=1)
+    dtype = model.radius.dtype
+    model = eqx.tree_at(lambda mm: mm.radius, model, jnp.full((n_slots,), model.radius[0], dtype))
+    if gear_table:
+        from ._gear_excitation import make_gear_excitation  # diffrax only when used
+
+        exc = make_gear_excitation(cfg.rpm, cfg.load_class, cfg.settle + cfg.duration,
+                                   preset=cfg.gear_preset, pitch_radius=cfg.hole_radius_mm * 1e-3,
+                                   hole_diameter=cfg.hole_diameter_mm * 1e-3,
+                                   hole_depth=cfg.hole_depth_mm * 1e-3, dt=float(table_dt))
+        model = eqx.tree_at(lambda mm: mm.excitation, model,
+                            jax.tree.map(lambda a: jnp.asarray(a, dtype), exc))
+    return model
 
 
 def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: float = 0.02,
-            extra_capacity: int = 4) -> Prepared:
+            extra_capacity: int = 4, *, dt: float | None = None, rebuild_every: int | None = None,
+            table_dt: float | None = None) -> Prepared:
     """Set up a stencil of designs ``[(d_mm, fill, e[, mu]), …]`` (the first is the centre:
-    dt, cadence and skin come from it). ``n_slots`` defaults to the most any design needs."""
+    dt, cadence and skin come from it). ``n_slots`` defaults to the most any design needs,
+    capped at the number the packing generator can place (see :func:`_packings`).
+
+    ``dt``, ``rebuild_every``, ``table_dt``: overrides of the time step (s), the pair-list
+    cadence (steps) and the gear table's spacing (s), so that the set-ups of several speeds
+    share their static structure (:mod:`gearpd_jax._batch`)."""
     designs = [tuple(float(v) for v in x) for x in designs]
     for x in designs:
         validate_design(*x)
     d0, f0, e0 = designs[0][:3]
     mu0 = designs[0][3] if len(designs[0]) > 3 else None
     cfg = spec.base_config(d0, f0, e0, mu0)
+    if dt is not None:
+        cfg = cfg.replace(dt=float(dt))
     hole_r, depth = cfg.hole_diameter_mm * 0.5e-3, cfg.hole_depth_mm * 1e-3
     counts = [float(continuous_count(x[0] * 1e-3, x[1], hole_r, depth, cfg.bed_fraction)) for x in designs]
     need = max(slots_for(c) for c in counts)
+    explicit = n_slots is not None
     n_slots = need if n_slots is None else int(n_slots)
     if n_slots < need:
         raise ValueError(f"n_slots: {n_slots} is fewer than the {need} slots the designs need")
-    model, _, _ = build(cfg, n_particles=n_slots)
     # Packing radius: the centre's plus a margin (so a stencil around it shares the packing),
     # or the largest design's when that is bigger.
     r_pack = max(max(x[0] for x in designs) * 0.5e-3, d0 * 0.5e-3 * (1 + r_margin))
-    r_static = r_pack
-    model = dataclasses.replace(model, r_max=r_static)
-    pos = np.stack([nested_packing(n_slots, r_pack, hole_r, depth, seed=s) for s in spec.seeds])
+    pos, n_cap = _packings(n_slots, r_pack, hole_r, depth, tuple(spec.seeds), explicit)
+    n_slots = pos.shape[1]
+    model = _template_model(cfg, n_slots, table_dt)
+    model = dataclasses.replace(model, r_max=r_pack)
+    if rebuild_every is not None:
+        model = dataclasses.replace(model, rebuild_every=int(rebuild_every))
     pairs = allocate_pairs(model, pos[0], extra_capacity=extra_capacity, min_per_particle=10)
     dt = float(model.dt)
     m = model.rebuild_every
@@ -252,14 +322,20 @@ def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: flo
     meas_blocks = max(1, math.ceil(spec.duration / dt / m))
     angles = cfg.hole_angle_deg * math.pi / 180 + 2 * math.pi * np.arange(spec.holes) / spec.holes
     return Prepared(model, jnp.asarray(pos), jnp.asarray(angles), pairs, settle_blocks, meas_blocks,
-                    hole_r, depth, cfg.bed_fraction, spec.mesh_period, meas_blocks * m * dt)
+                    hole_r, depth, cfg.bed_fraction, spec.mesh_period, meas_blocks * m * dt, n_cap)
+
+
+def effective_count(prep: Prepared, diameter_m, fill):
+    """The continuous count of the relaxation, capped at ``prep.n_cap`` (differentiable)."""
+    n = continuous_count(diameter_m, fill, prep.hole_radius, prep.hole_depth, prep.bed_fraction)
+    return n if math.isinf(prep.n_cap) else jnp.minimum(n, prep.n_cap)
 
 
 def design_model(prep: Prepared, x, angle):
     """The Model of design ``x = (d_mm, fill, e[, mu])`` (arrays, differentiable) in the hole at
-    ``angle``; radius d/2, occupancy from the continuous count."""
+    ``angle``; radius d/2, occupancy from the continuous count (capped, see :func:`prepare`)."""
     d = x[0] * 1e-3
-    n_cont = continuous_count(d, x[1], prep.hole_radius, prep.hole_depth, prep.bed_fraction)
+    n_cont = effective_count(prep, d, x[1])
     base = prep.model
     n = base.n
     dtype = base.radius.dtype
@@ -333,7 +409,8 @@ def per_cycle(prep: Prepared, total):
 @dataclasses.dataclass
 class Evaluation:
     """Ensemble objective of one design (host values): per-cycle mean, its standard error, the
-    per-seed totals (J), the continuous particle count and the slot count."""
+    per-seed totals (J), the particle count (continuous, after the cap), the slot count, and
+    whether the count was capped (``n_requested``: the count ψ asked for)."""
 
     design: tuple
     dissipated_per_cycle_J: float
@@ -342,17 +419,32 @@ class Evaluation:
     per_seed_J: list
     n_particles: float
     n_slots: int
+    capped: bool = False
+    n_requested: float = math.nan
 
 
 _JIT = {}
 
 
+def neutral(prep: Prepared) -> Prepared:
+    """``prep`` without its host-side per-speed floats (mesh period, window), which the compiled
+    rollout does not use: as static arguments they would recompile it for every speed."""
+    return prep._replace(mesh_period=0.0, measured_time=0.0)
+
+
+_ENSEMBLE = eqx.filter_jit(ensemble_dissipation)
+
+
+def _ensemble(prep, x, *args, **kwargs):
+    return _ENSEMBLE(neutral(prep), x, *args, **kwargs)
+
+
 def jitted_ensemble(prep: Prepared):
-    """One compiled function per static structure (shapes, cadence)."""
+    """One compiled function per static structure (shapes, cadence), shared by every speed."""
     key = (prep.model.n, prep.pairs.idx.shape[1], prep.model.rebuild_every, prep.settle_blocks,
            prep.meas_blocks, prep.pos.shape, prep.angles.shape)
     if key not in _JIT:
-        _JIT[key] = eqx.filter_jit(ensemble_dissipation)
+        _JIT[key] = _ensemble
     return _JIT[key]
 
 
@@ -363,6 +455,13 @@ def check_bad(bad, what="design evaluation"):
             "member; raise extra_capacity or lower dt")
 
 
+def counts(prep: Prepared, diameter_mm, fill) -> tuple[float, float, bool]:
+    """(effective count, requested count, capped) of a design, host floats."""
+    n_req = float(continuous_count(diameter_mm * 1e-3, fill, prep.hole_radius, prep.hole_depth,
+                                   prep.bed_fraction))
+    return min(n_req, prep.n_cap), n_req, n_req > prep.n_cap
+
+
 def evaluate_design(spec: DesignSpec, diameter_mm, fill, restitution, friction=None,
                     prep: Prepared | None = None) -> Evaluation:
     """Ensemble objective of one design (host side: prepares, runs the vmapped ensemble)."""
@@ -371,9 +470,8 @@ def evaluate_design(spec: DesignSpec, diameter_mm, fill, restitution, friction=N
     tot, bad = jitted_ensemble(prep)(prep, jnp.asarray(x, float))
     check_bad(bad)
     tot = np.asarray(tot)
-    n_cont = float(continuous_count(diameter_mm * 1e-3, fill, prep.hole_radius, prep.hole_depth,
-                                    prep.bed_fraction))
+    n_eff, n_req, capped = counts(prep, diameter_mm, fill)
     mean = float(tot.mean())
     se = float(tot.std(ddof=1) / math.sqrt(len(tot))) if len(tot) > 1 else float("nan")
     return Evaluation(x, float(per_cycle(prep, mean)), float(per_cycle(prep, se)), mean,
-                      tot.tolist(), n_cont, prep.model.n)
+                      tot.tolist(), n_eff, prep.model.n, capped, n_req)

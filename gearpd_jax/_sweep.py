@@ -1,11 +1,22 @@
 """Resumable speed × diameter sweeps of the design objective (issue 4, ``gearpd sweep``).
 
 Every case (rpm, diameter, fill) is the ensemble objective of :mod:`gearpd_jax._design` (the same
-relaxed model as the design search, ``vmap`` over seeds and holes). A row is appended to the CSV
-(and flushed) as soon as its case finishes; a rerun with the same ``--out`` reads the finished rows
-and computes only the missing cases, so an interrupted sweep loses nothing. A case the packing
-generator cannot fill (e.g. 9 mm spheres at ψ = 0.6 in a 15 mm hole) is written with NaN energies
-and ``status = infeasible: …`` (and not retried).
+relaxed model as the design search, ``vmap`` over seeds and holes).
+
+Batched (default): for each diameter, the missing speeds are evaluated together by
+:func:`gearpd_jax._batch.evaluate_speeds` — one compiled program for speeds × seeds × holes,
+sharded over the devices JAX sees — and their rows are appended (and fsync-ed) when that batch
+finishes. The speeds of a diameter share one time step and pair-list cadence, chosen from *all*
+the sweep's speeds (:func:`gearpd_jax._batch.speed_settings`: the highest speed's), so a row does
+not depend on which speeds were still missing when it was computed (``dt_s`` records it).
+``batch=False`` evaluates case by case with each speed's own default dt (one row per case).
+
+A rerun with the same ``--out`` reads the finished rows and computes only the missing cases, so
+an interrupted sweep loses at most the batch in flight. A count the packing generator cannot
+place (e.g. ψ = 0.6 of 6–9 mm spheres in a 15 mm hole) is capped at the count it can place:
+``n_particles`` is the capped count, ``n_requested`` what ψ asked for, ``status = capped: …``. A
+case that cannot be evaluated at all is written with NaN energies and ``status = infeasible: …``
+(and not retried).
 """
 
 from __future__ import annotations
@@ -16,11 +27,13 @@ import os
 import sys
 import time
 
+from ._batch import evaluate_speeds, speed_settings
 from ._design import DesignSpec, evaluate_design, validate_design
 
 COLUMNS = ("rpm", "diameter_mm", "fill", "restitution", "load_class", "excitation", "holes",
            "seeds", "settle_s", "duration_s", "dissipated_J", "dissipated_per_cycle_J",
-           "stderr_per_cycle_J", "n_particles", "n_slots", "wall_time_s", "status")
+           "stderr_per_cycle_J", "n_particles", "n_slots", "wall_time_s", "status",
+           "n_requested", "dt_s")
 KEY = ("rpm", "diameter_mm", "fill", "restitution", "load_class", "excitation", "holes", "seeds",
        "settle_s", "duration_s")
 
@@ -53,11 +66,48 @@ def read_done(path) -> set:
     return done
 
 
+def _status(ev) -> str:
+    if getattr(ev, "capped", False):
+        return (f"capped: {ev.n_requested:.3g} particles requested, {ev.n_particles:.0f} placed "
+                "(the packing generator's limit)")
+    return "ok"
+
+
+def _result_row(row, ev, k=None, wall=0.0, dt=""):
+    """A finished row from an Evaluation (``k`` None) or speed ``k`` of a SpeedEvaluation."""
+    if k is not None:
+        ev_k = ev.evaluation(k)
+        dt = ev.dt
+    else:
+        ev_k = ev
+    return dict(row, dissipated_J=ev_k.dissipated_J, dissipated_per_cycle_J=ev_k.dissipated_per_cycle_J,
+                stderr_per_cycle_J=ev_k.stderr_per_cycle_J, n_particles=ev_k.n_particles,
+                n_slots=ev_k.n_slots, wall_time_s=wall, status=_status(ev_k),
+                n_requested=getattr(ev_k, "n_requested", ""), dt_s=dt)
+
+
+def _failed_row(row, e, wall):
+    return dict(row, dissipated_J="nan", dissipated_per_cycle_J="nan", stderr_per_cycle_J="nan",
+                n_particles="", n_slots="", wall_time_s=wall, status=f"infeasible: {e}",
+                n_requested="", dt_s="")
+
+
+def _header(path):
+    """The existing file's columns (a file from before a column was added keeps its own)."""
+    if not os.path.exists(path) or os.path.getsize(path) == 0:
+        return None
+    with open(path, newline="") as fh:
+        first = fh.readline()
+    return next(csv.reader([first])) if first.strip() else None
+
+
 def sweep(out_path, rpms, diameters_mm, *, fill=0.6, restitution=0.7, load_class=4,
           excitation="sine", holes=1, seeds=2, settle=0.005, duration=0.01, config=None,
-          progress=True, log=None) -> list[dict]:
+          progress=True, log=None, batch=True, devices=None) -> list[dict]:
     """Run the missing cases of ``rpms × diameters_mm`` and append them to ``out_path``.
 
+    ``batch``: evaluate each diameter's missing speeds as one batch (see the module text);
+    ``devices``: the devices the batch is sharded over (None: all).
     Returns the rows computed in this call. Raises ``ValueError`` naming the argument on bad
     input (before anything is compiled)."""
     rpms = [float(r) for r in rpms]
@@ -84,14 +134,14 @@ def sweep(out_path, rpms, diameters_mm, *, fill=0.6, restitution=0.7, load_class
     for d in diameters_mm:
         for r in rpms:
             row = {"rpm": r, "diameter_mm": d, "fill": fill, "restitution": restitution, "load_class": load_class,
-                       "excitation": excitation, "holes": holes, "seeds": seeds, "settle_s": settle,
-                       "duration_s": duration}
+                   "excitation": excitation, "holes": holes, "seeds": seeds, "settle_s": settle,
+                   "duration_s": duration}
             if _key(row) not in done:
                 cases.append(row)
     log = log or (lambda m: print(f"gearpd: {m}", file=sys.stderr))
     if len(done):
         log(f"resuming {out_path}: {len(done)} finished case(s), {len(cases)} to run")
-    new_file = not os.path.exists(out_path) or os.path.getsize(out_path) == 0
+    header = _header(out_path)
     bar = None
     if progress and cases:
         from tqdm.auto import tqdm
@@ -99,30 +149,49 @@ def sweep(out_path, rpms, diameters_mm, *, fill=0.6, restitution=0.7, load_class
         bar = tqdm(total=len(cases), desc="sweep", unit="case", file=sys.stderr, leave=False)
     rows = []
     with open(out_path, "a", newline="") as fh:
-        w = csv.DictWriter(fh, fieldnames=COLUMNS)
-        if new_file:
+        w = csv.DictWriter(fh, fieldnames=header or COLUMNS, extrasaction="ignore")
+        if header is None:
             w.writeheader()
             fh.flush()
-        for row in cases:
-            t0 = time.perf_counter()
-            try:
-                ev = evaluate_design(specs[row["rpm"]], row["diameter_mm"], fill, restitution)
-            except ValueError as e:  # e.g. the packing generator cannot place the particles
-                log(f"case rpm={row['rpm']:g}, d={row['diameter_mm']:g} mm skipped: {e}")
-                row = dict(row, dissipated_J="nan", dissipated_per_cycle_J="nan",
-                           stderr_per_cycle_J="nan", n_particles="", n_slots="",
-                           wall_time_s=time.perf_counter() - t0, status=f"infeasible: {e}")
-            else:
-                row = dict(row, dissipated_J=ev.dissipated_J,
-                           dissipated_per_cycle_J=ev.dissipated_per_cycle_J,
-                           stderr_per_cycle_J=ev.stderr_per_cycle_J, n_particles=ev.n_particles,
-                           n_slots=ev.n_slots, wall_time_s=time.perf_counter() - t0, status="ok")
-            w.writerow(row)
+
+        def emit(done_rows):
+            for row in done_rows:
+                w.writerow(row)
             fh.flush()
             os.fsync(fh.fileno())
-            rows.append(row)
+            rows.extend(done_rows)
             if bar is not None:
-                bar.update(1)
+                bar.update(len(done_rows))
+
+        if batch:
+            for d in diameters_mm:
+                todo = [row for row in cases if row["diameter_mm"] == d]
+                if not todo:
+                    continue
+                if bar is not None:
+                    bar.set_postfix(d=f"{d:g} mm", speeds=len(todo))
+                t0 = time.perf_counter()
+                spec = specs[todo[0]["rpm"]]
+                try:
+                    settings = speed_settings(spec, rpms, (d, fill, restitution))
+                    ev = evaluate_speeds(spec, [row["rpm"] for row in todo], d, fill, restitution,
+                                         settings=settings, devices=devices)
+                except ValueError as e:  # the design cannot be set up (e.g. no sphere fits)
+                    log(f"d={d:g} mm skipped: {e}")
+                    emit([_failed_row(row, e, time.perf_counter() - t0) for row in todo])
+                    continue
+                wall = (time.perf_counter() - t0) / len(todo)
+                emit([_result_row(row, ev, k, wall) for k, row in enumerate(todo)])
+        else:
+            for row in cases:
+                t0 = time.perf_counter()
+                try:
+                    ev = evaluate_design(specs[row["rpm"]], row["diameter_mm"], fill, restitution)
+                except ValueError as e:
+                    log(f"case rpm={row['rpm']:g}, d={row['diameter_mm']:g} mm skipped: {e}")
+                    emit([_failed_row(row, e, time.perf_counter() - t0)])
+                else:
+                    emit([_result_row(row, ev, wall=time.perf_counter() - t0)])
     if bar is not None:
         bar.close()
     return rows

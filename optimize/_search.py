@@ -183,7 +183,7 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
         else:
             curve.append({"diameter_mm": d, "fill": f, "dissipated_per_cycle_J": ev.dissipated_per_cycle_J,
                           "stderr_per_cycle_J": ev.stderr_per_cycle_J, "n_particles": ev.n_particles,
-                          "status": "ok"})
+                          "status": "capped" if getattr(ev, "capped", False) else "ok"})
         if bar is not None:
             bar.update(1)
     if bar is not None:

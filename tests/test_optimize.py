@@ -72,11 +72,13 @@ def test_sweep_appends_rows_and_resumes_without_recomputing(monkeypatch, tmp_pat
     monkeypatch.setattr(sweep_mod, "evaluate_design", fake)
     out = tmp_path / "s.csv"
     with pytest.raises(KeyboardInterrupt):
-        sweep_mod.sweep(str(out), [200, 400], [3, 4, 5], progress=False, log=lambda m: None)
+        sweep_mod.sweep(str(out), [200, 400], [3, 4, 5], progress=False, log=lambda m: None,
+                        batch=False)
     rows = _rows(out)
     assert len(rows) == 3
     fake.resumed = True
-    new = sweep_mod.sweep(str(out), [200, 400], [3, 4, 5], progress=False, log=lambda m: None)
+    new = sweep_mod.sweep(str(out), [200, 400], [3, 4, 5], progress=False, log=lambda m: None,
+                          batch=False)
     assert len(new) == 3 and len(calls) == 6 and len(set(calls)) == 6
     rows = _rows(out)
     assert len(rows) == 6
@@ -85,7 +87,8 @@ def test_sweep_appends_rows_and_resumes_without_recomputing(monkeypatch, tmp_pat
     for col in ("rpm", "diameter_mm", "fill", "load_class", "dissipated_J", "dissipated_per_cycle_J",
                 "n_particles"):
         assert col in rows[0]
-    again = sweep_mod.sweep(str(out), [200, 400], [3, 4, 5], progress=False, log=lambda m: None)
+    again = sweep_mod.sweep(str(out), [200, 400], [3, 4, 5], progress=False, log=lambda m: None,
+                            batch=False)
     assert again == [] and len(calls) == 6
 
 
