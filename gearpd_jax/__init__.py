@@ -2,6 +2,8 @@
 
 Importing the package enables JAX's float64 mode (``jax_enable_x64``): verification runs in
 double precision by default; pass ``precision=32`` in a :class:`SimulationConfig` for float32.
+It also appends one XLA:CPU flag to ``XLA_FLAGS`` (measured faster; opt out with
+``GEARPD_KEEP_XLA_FLAGS=1``, see :mod:`gearpd_jax._xla_flags`).
 
 Public API (all SI units unless a name says otherwise):
 
@@ -28,7 +30,11 @@ Public API (all SI units unless a name says otherwise):
   :func:`write_vtk` (one legacy-VTK particle snapshot for ParaView).
 """
 
-import jax as _jax
+from . import _xla_flags
+
+_xla_flags.configure()  # before JAX starts its CPU backend; see gearpd_jax/_xla_flags.py
+
+import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 

@@ -1,0 +1,29 @@
+"""The import-time XLA flag follows its documented rules (never overrides the user)."""
+
+import os
+
+import jaxlib
+
+from gearpd_jax import _xla_flags
+
+
+def test_flag_appended_once_and_user_flags_kept(monkeypatch):
+    monkeypatch.delenv("GEARPD_KEEP_XLA_FLAGS", raising=False)
+    monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
+    appended = _xla_flags.configure()
+    flags = os.environ["XLA_FLAGS"]
+    assert appended == jaxlib.__version__.startswith(_xla_flags._KNOWN_JAXLIB)
+    assert flags.startswith("--xla_force_host_platform_device_count=2")
+    assert _xla_flags.configure() is False  # already there: not appended twice
+    assert flags.count("ynn_fusion_type") == (1 if appended else 0)
+
+
+def test_opt_out_and_user_choice_respected(monkeypatch):
+    monkeypatch.setenv("GEARPD_KEEP_XLA_FLAGS", "1")
+    monkeypatch.setenv("XLA_FLAGS", "")
+    assert _xla_flags.configure() is False
+    assert os.environ["XLA_FLAGS"] == ""
+    monkeypatch.delenv("GEARPD_KEEP_XLA_FLAGS")
+    monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_experimental_ynn_fusion_type=")
+    assert _xla_flags.configure() is False
+    assert os.environ["XLA_FLAGS"] == "--xla_cpu_experimental_ynn_fusion_type="
