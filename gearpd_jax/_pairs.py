@@ -77,12 +77,30 @@ def _carry_history(old: PairState, key):
     return xi, touching
 
 
+_CELL_FNS: dict = {}
+
+
+def _canonical(nbrs, key):
+    """The same static cell-list functions for equal settings.
+
+    jax-md builds new ``cell_list_fn`` closures at every ``allocate``; as static PyTree data they
+    compare by identity, so every allocation would recompile every jitted rollout (measured: each
+    design point and each speed of a batch recompiled). Closures made from equal settings are
+    interchangeable, so the first one made for a setting is reused.
+    """
+    key = key + (nbrs.cell_list_capacity, nbrs.max_occupancy, nbrs.cell_size)
+    fns = _CELL_FNS.setdefault(key, nbrs.cell_list_fn)
+    return nbrs.set(cell_list_fn=fns)
+
+
 def allocate(shifted_pos, box, cutoff, capacity_multiplier=1.25, extra_capacity=0,
              old: PairState | None = None) -> PairState:
     """Host-side allocation (not jittable: it sets the capacity). Carries ``old`` histories."""
     n = shifted_pos.shape[0]
-    nf = neighbor_fn(tuple(float(b) for b in box), float(cutoff), float(capacity_multiplier))
+    settings = (tuple(float(b) for b in box), float(cutoff), float(capacity_multiplier))
+    nf = neighbor_fn(*settings)
     nbrs = nf.allocate(jax.lax.stop_gradient(shifted_pos), extra_capacity=int(extra_capacity))
+    nbrs = _canonical(nbrs, settings)
     idx, key = _sorted_pairs(nbrs.idx, n)
     p = idx.shape[1]
     dtype = shifted_pos.dtype
