@@ -178,7 +178,11 @@ def _write_snapshot_plot(path: str, res) -> None:
 
 
 def make_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog="gearpd", description="Differentiable DEM of particle dampers in gear holes.")
+    parser = _Parser(
+        prog="gearpd", description="Differentiable DEM of particle dampers in gear holes.",
+        epilog="Environment: GEARPD_CACHE_DIR (persistent XLA compilation cache, default "
+               "~/.cache/gearpd-jax/xla), GEARPD_NO_CACHE=1 (no cache), GEARPD_KEEP_XLA_FLAGS=1 "
+               "(leave XLA_FLAGS as given), GEARPD_DEBUG=1 (tracebacks instead of one-line errors).")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add_simulate(sub)
     try:
@@ -193,9 +197,35 @@ def make_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def enable_compilation_cache() -> str | None:
+    """Persistent XLA compilation cache for the command line (not for library imports).
+
+    Every ``gearpd`` run compiles the same rollouts and hundreds of small host-side kernels of the
+    pair-list allocation again; cached on disk, a second run of a small case took 14 s of CPU
+    instead of 31 s (docs/performance.md). Directory: ``$GEARPD_CACHE_DIR`` or
+    ``~/.cache/gearpd-jax/xla``; ``GEARPD_NO_CACHE=1`` turns it off; a cache directory the user
+    already gave JAX (``JAX_COMPILATION_CACHE_DIR``) is left alone. Returns the directory used.
+    """
+    if os.environ.get("GEARPD_NO_CACHE") or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return None
+    path = os.environ.get("GEARPD_CACHE_DIR") or os.path.join(
+        os.path.expanduser("~"), ".cache", "gearpd-jax", "xla")
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:
+        return None
+    import jax  # noqa: PLC0415
+
+    jax.config.update("jax_compilation_cache_dir", path)
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    return path
+
+
 def main(argv=None) -> int:
     parser = make_parser()
     args = parser.parse_args(argv)
+    enable_compilation_cache()
     try:
         return int(args.func(args) or 0)
     except ValueError as exc:

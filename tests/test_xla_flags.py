@@ -27,3 +27,24 @@ def test_opt_out_and_user_choice_respected(monkeypatch):
     monkeypatch.setenv("XLA_FLAGS", "--xla_cpu_experimental_ynn_fusion_type=")
     assert _xla_flags.configure() is False
     assert os.environ["XLA_FLAGS"] == "--xla_cpu_experimental_ynn_fusion_type="
+
+
+def test_cli_compilation_cache_rules(monkeypatch, tmp_path):
+    import jax
+
+    from gearpd_jax import cli
+
+    before = jax.config.jax_compilation_cache_dir
+    monkeypatch.setenv("GEARPD_NO_CACHE", "1")
+    assert cli.enable_compilation_cache() is None
+    monkeypatch.delenv("GEARPD_NO_CACHE")
+    monkeypatch.setenv("JAX_COMPILATION_CACHE_DIR", str(tmp_path / "users"))
+    assert cli.enable_compilation_cache() is None  # the user's own JAX setting wins
+    monkeypatch.delenv("JAX_COMPILATION_CACHE_DIR")
+    monkeypatch.setenv("GEARPD_CACHE_DIR", str(tmp_path / "cache"))
+    try:
+        path = cli.enable_compilation_cache()
+        assert path == str(tmp_path / "cache") and os.path.isdir(path)
+        assert jax.config.jax_compilation_cache_dir == path
+    finally:
+        jax.config.update("jax_compilation_cache_dir", before)
