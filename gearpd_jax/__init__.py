@@ -8,6 +8,8 @@ It also appends one XLA:CPU flag to ``XLA_FLAGS`` (measured faster; opt out with
 Public API (all SI units unless a name says otherwise):
 
 * :class:`SimulationConfig`, :func:`simulate`, :class:`SimulationResult` — run a case;
+  :func:`shared_step` — one time step and pair-list cadence for a set of cases, so that they
+  share one compiled program;
 * :func:`build`, :func:`allocate_pairs`, :func:`initial_state`, :func:`run_blocks`,
   :func:`step` — the pure functional core (jit / grad / vmap);
 * :class:`Model`, :class:`State`, :class:`Material`, :class:`Cavity`, :class:`CarrierParams`;
@@ -25,7 +27,11 @@ Public API (all SI units unless a name says otherwise):
 * figures (each returns a matplotlib ``Figure``; the notebooks and ``gearpd ... --plot`` use
   them): :func:`plot_carrier_params` (Fig. 7), :func:`plot_gear_dynamics` (Figs. 9–11),
   :func:`plot_mesh_stiffness`, :func:`plot_load_classes` (Fig. 12),
-  :func:`plot_particle_bed` (Fig. 14), :func:`plot_particle_snapshots` (Fig. 15);
+  :func:`plot_particle_bed` (Fig. 14), :func:`plot_particle_snapshots` (Fig. 15),
+  :func:`plot_dissipation_history` (Fig. 16), :func:`plot_collision_counts` (Fig. 17),
+  :func:`plot_dissipation_sweep` (Figs. 18–19), :func:`plot_dissipation_split`,
+  :func:`plot_damping_effect` (Eq. 17), and :func:`aggregate` (ensemble mean and standard error
+  of result summaries);
 * outputs: :func:`write_outputs` (result.json, energy.csv, VTK snapshots),
   :func:`write_vtk` (one legacy-VTK particle snapshot for ParaView).
 """
@@ -90,7 +96,13 @@ from ._io import (  # noqa: E402
     write_vtk as write_vtk,
 )
 from ._plot import (  # noqa: E402
+    aggregate as aggregate,
     plot_carrier_params as plot_carrier_params,
+    plot_collision_counts as plot_collision_counts,
+    plot_damping_effect as plot_damping_effect,
+    plot_dissipation_history as plot_dissipation_history,
+    plot_dissipation_split as plot_dissipation_split,
+    plot_dissipation_sweep as plot_dissipation_sweep,
     plot_gear_dynamics as plot_gear_dynamics,
     plot_load_classes as plot_load_classes,
     plot_mesh_stiffness as plot_mesh_stiffness,
@@ -111,6 +123,7 @@ from ._simulate import (  # noqa: E402
     SimulationResult as SimulationResult,
     allocate_pairs as allocate_pairs,
     build as build,
+    shared_step as shared_step,
     simulate as simulate,
 )
 

@@ -27,3 +27,16 @@ ADAMS_600RPM = {
         "mean_abs_accel_deg_s2": 1.04e6,
     },
 }
+
+#: DEM results of Sec. 4 (Figs. 16–19), qualitative: the dissipation peaks at about 0.0215 s
+#: (Fig. 16); total dissipation is largest at 4–5 mm for every load class (Fig. 18) and every
+#: speed 200–1200 rpm (Fig. 19).
+DEM_PEAK_TIME_S = 0.0215
+DEM_OPTIMUM_DIAMETER_MM = (4.0, 5.0)
+
+#: The experiment (Sec. 5, Eq. 17): the dampers cut the acceleration by about 20 % at 600 rpm and
+#: by more than 30 % at 1200 rpm; best measured diameter 4 mm (5 mm in the paper's simulation).
+EXPERIMENT_DE = {600: 0.20, 1200: 0.30}
+EXPERIMENT_DE_LOWER_BOUND = {1200}  # "more than"
+EXPERIMENT_BEST_DIAMETER_MM = 4.0
+SIMULATION_BEST_DIAMETER_MM = 5.0

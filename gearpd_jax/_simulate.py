@@ -174,6 +174,26 @@ def build(cfg: SimulationConfig, n_particles: int | None = None):
     return model, pos, info
 
 
+def shared_step(configs) -> tuple[float, int]:
+    """(dt s, rebuild_every) that a set of cases can share: the smallest default time step over
+    ``configs`` (or their explicit ``dt``s) and the smallest pair-list cadence at that step.
+
+    Passed as ``simulate(cfg.replace(dt=dt), rebuild_every=cadence)``, cases that differ only in
+    array values (speed, shaker amplitude and frequency, seed, restitution, friction, carrier)
+    share one compiled program in a session; each case is integrated at least as finely as its
+    own default. Host-side (builds each case with one particle, nothing compiled; a gear
+    excitation's torsional solve does run).
+    """
+    configs = list(configs)
+    if not configs:
+        raise ValueError("configs: no case given")
+    # dt and the cadence do not depend on the particle count: build with one particle (cheap)
+    dt = min(c.dt if c.dt is not None else build(c, n_particles=1)[2]["dt_default"]
+             for c in configs)
+    cadence = min(build(c.replace(dt=dt), n_particles=1)[0].rebuild_every for c in configs)
+    return float(dt), int(cadence)
+
+
 def allocate_pairs(model: Model, pos, extra_capacity: int = 0, old=None, min_per_particle: int = 7):
     """Host-side pair-list allocation; capacity at least ``min_per_particle`` pairs per particle
     (about 7 in a dense bed, counting the skin), so that a settling bed rarely overflows."""
@@ -202,6 +222,19 @@ class SimulationResult:
     model: Model
 
 
+# Compiled chunk programs shared by every ``simulate`` call of the session, keyed by the static
+# structure (tree structure, leaf shapes and dtypes, blocks per chunk): a case that differs from an
+# earlier one only in array values (speed, restitution, seed, carrier, ...) reuses its program.
+_COMPILED: dict = {}
+_COMPILED_MAX = 16
+_INITIAL_STATE = eqx.filter_jit(initial_state)  # one compilation per (N, pair capacity)
+
+
+def _leaf_avals(tree) -> tuple:
+    return tuple((jnp.shape(x), str(jnp.result_type(x)), bool(getattr(x, "weak_type", False)))
+                 for x in jax.tree.leaves(tree))
+
+
 class _Runner:
     """Compiles and runs chunks for one model; handles overflow and skin re-runs."""
 
@@ -211,17 +244,17 @@ class _Runner:
         self.log = log
         self.compile_time = 0.0
         self.reruns = {"overflow": 0, "skin": 0}
-        self._compiled = {}
 
     def _fn(self, model, state):
-        key = (jax.tree.structure((model, state)),
-               tuple(x.shape for x in jax.tree.leaves(state)))
-        if key not in self._compiled:
+        key = (jax.tree.structure((model, state)), _leaf_avals((model, state)), self.blocks)
+        if key not in _COMPILED:
             t0 = time.perf_counter()
             lowered = jax.jit(run_blocks, static_argnums=(2,)).lower(model, state, self.blocks)
-            self._compiled[key] = lowered.compile()
+            if len(_COMPILED) >= _COMPILED_MAX:
+                _COMPILED.pop(next(iter(_COMPILED)))
+            _COMPILED[key] = lowered.compile()
             self.compile_time += time.perf_counter() - t0
-        return self._compiled[key]
+        return _COMPILED[key]
 
     def chunk(self, state: State, extra_capacity: list) -> tuple[State, object]:
         while True:
@@ -272,7 +305,8 @@ def _steps_to_chunks(steps: int, m: int, max_blocks: int):
 
 def simulate(config: SimulationConfig | None = None, *, progress: bool = True, log=None,
              snapshots: int = 0, chunk_steps: int = 20000,
-             min_pairs_per_particle: int = 7, capacity_multiplier: float = 1.25) -> SimulationResult:
+             min_pairs_per_particle: int = 7, capacity_multiplier: float = 1.25,
+             rebuild_every: int | None = None) -> SimulationResult:
     """Run one damper case: settle the random packing, then measure over ``duration``.
 
     Args:
@@ -285,6 +319,10 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
             packing needs; the overflow re-run then grows it as the bed settles).
         capacity_multiplier: jax-md's head-room factor on the counted pairs (tests use < 1 to
             force overflows).
+        rebuild_every: steps between pair-list rebuilds (None: the cadence :func:`build` derives
+            from dt and the design impact speed). Cases with equal shapes, dt-independent statics
+            and cadence share one compiled program in a session, so a speed sweep at a common
+            ``dt`` passes the cadence of its fastest speed; a skin violation still halves it.
 
     Returns:
         :class:`SimulationResult`; ``summary`` holds energies in J, times in s.
@@ -293,6 +331,10 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
     log = log or (lambda msg: print(f"gearpd: {msg}", file=sys.stderr))
     model, pos, info = build(cfg)
     model = dataclasses.replace(model, capacity_multiplier=float(capacity_multiplier))
+    if rebuild_every is not None:
+        if int(rebuild_every) < 1:
+            raise ValueError(f"rebuild_every: expected a positive integer, got {rebuild_every!r}")
+        model = dataclasses.replace(model, rebuild_every=int(rebuild_every))
     dt = float(model.dt)
     m = model.rebuild_every
     max_blocks = max(1, chunk_steps // m)
@@ -303,7 +345,7 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
     t_wall0 = time.perf_counter()
     extra = [0]
     pairs = allocate_pairs(model, pos, min_per_particle=min_pairs_per_particle)
-    state = initial_state(model, pos, pairs)
+    state = _INITIAL_STATE(model, pos, pairs)
     runner = _Runner(model, bpc, log)
     total_chunks = settle_chunks + meas_chunks
     bar = None
@@ -350,6 +392,16 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
     records = {f.name: np.concatenate([np.asarray(getattr(r, f.name)) for r in recs])
                for f in dataclasses.fields(recs[0])} if recs else {}
     return SimulationResult(summary, records, snaps, state, runner.model)
+
+
+_EMPTY_A2 = []
+
+
+def _empty_a2_jit(fn):
+    """One jitted carrier-only run for the session (compiled per step counts)."""
+    if not _EMPTY_A2:
+        _EMPTY_A2.append(jax.jit(fn, static_argnums=(5, 6)))
+    return _EMPTY_A2[0]
 
 
 def _summary(cfg, runner, state, e0, t_meas0, steps, info, wall, run_time, all_steps):
@@ -404,7 +456,7 @@ def _summary(cfg, runner, state, e0, t_meas0, steps, info, wall, run_time, all_s
         from ._carrier import empty_carrier_a2  # noqa: PLC0415
 
         settle_steps = int(round(t_meas0 / float(model.dt)))
-        a2e = float(jax.jit(empty_carrier_a2, static_argnums=(5, 6))(
+        a2e = float(_empty_a2_jit(empty_carrier_a2)(
             model.carrier, model.excitation, model.cavity.pitch_radius, model.dt,
             jnp.zeros_like(model.dt), int(steps), settle_steps))
         out["carrier"]["accel_rms_empty_m_s2"] = math.sqrt(a2e / duration)

@@ -174,3 +174,84 @@ def test_simulate_plot_option_writes_the_png(tmp_path, capsys, monkeypatch):
     assert seen["chunk_steps"] * 1e-6 == pytest.approx(PERIOD / 8, rel=1e-3)
     assert png.stat().st_size > 10_000
     assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# --- notebooks 4 and 6: dissipation and damping-effect figures -----------------------------------
+def _rows():
+    rows = []
+    for d in (4.0, 5.0):
+        for rpm in (600.0, 1200.0):
+            for seed in (0, 1):
+                n, t, r = 1e-5 * d + seed * 1e-6, 2e-5 * d, 1e-6 * (rpm / 600)
+                rows.append({"diameter_mm": d, "rpm": rpm, "seed": seed, "load_class": 4,
+                             "dissipated_J": {"total": n + t + r, "normal": n, "tangential": t,
+                                              "rolling": r},
+                             "dissipated_per_cycle_J": (n + t + r) / 2,
+                             "collisions": {"particle_particle": int(100 / d) + seed,
+                                            "particle_wall": 20},
+                             "carrier": {"De": 0.01 * d + 0.001 * seed + rpm * 1e-5,
+                                         "accel_rms_m_s2": 1.0, "accel_rms_empty_m_s2": 2.0}})
+    return rows
+
+
+def test_aggregate_means_and_standard_errors():
+    rows = _rows()
+    s = gp.aggregate(rows, "diameter_mm", "dissipated_J.total", by="rpm")
+    assert list(s) == [600.0, 1200.0]
+    np.testing.assert_array_equal(s[600.0]["x"], [4.0, 5.0])
+    np.testing.assert_array_equal(s[600.0]["n"], [2, 2])
+    tot = [r["dissipated_J"]["total"] for r in rows if r["rpm"] == 600.0 and r["diameter_mm"] == 4.0]
+    assert s[600.0]["mean"][0] == pytest.approx(np.mean(tot))
+    assert s[600.0]["stderr"][0] == pytest.approx(np.std(tot, ddof=1) / np.sqrt(2))
+    one = gp.aggregate(rows[:1], "rpm", lambda r: 2.0)[None]
+    assert one["mean"][0] == 2.0 and np.isnan(one["stderr"][0])
+
+
+def test_dissipation_sweep_and_split_draw_the_ensemble():
+    rows = _rows()
+    fig = gp.plot_dissipation_sweep(rows, x="diameter_mm", by="rpm")
+    ax = fig.axes[0]
+    s = gp.aggregate(rows, "diameter_mm", "dissipated_J.total", by="rpm")
+    np.testing.assert_allclose(ax.containers[0].lines[0].get_ydata(), s[600.0]["mean"])
+    np.testing.assert_allclose(ax.containers[1].lines[0].get_ydata(), s[1200.0]["mean"])
+    assert "(J)" in ax.get_ylabel()
+    fig = gp.plot_dissipation_sweep(rows, x="rpm", by="diameter_mm", quantity="per_cycle")
+    assert "per mesh period" in fig.axes[0].get_ylabel()
+    with pytest.raises(ValueError, match="quantity"):
+        gp.plot_dissipation_sweep(rows, quantity="energy")
+    fig = gp.plot_dissipation_split(rows)
+    bars, shares = fig.axes
+    heights = np.array([p.get_height() for p in bars.patches]).reshape(3, 2)  # split x diameter
+    total = gp.aggregate(rows, "diameter_mm", "dissipated_J.total")[None]["mean"]
+    np.testing.assert_allclose(heights.sum(axis=0), total)
+    np.testing.assert_allclose(np.array([p.get_height() for p in shares.patches]).reshape(3, 2)
+                               .sum(axis=0), 100.0)
+
+
+def test_collision_counts_and_history():
+    rows = _rows()
+    fig = gp.plot_collision_counts(rows)
+    counts = fig.axes[0]
+    pp = [p.get_height() for p in counts.patches[:2]]
+    want = gp.aggregate(rows, "diameter_mm", "collisions.particle_particle")[None]["mean"]
+    np.testing.assert_allclose(pp, want)
+    res = _fake_result()
+    res.summary = {"diameter_mm": 3.0}
+    fig = gp.plot_dissipation_history([res], mesh_period=PERIOD)
+    total = fig.axes[0].lines[0]
+    np.testing.assert_allclose(total.get_ydata(), res.records["dissip_normal"])
+    assert total.get_label() == "3 mm: total"
+
+
+def test_damping_effect_draws_de_in_percent_and_the_experiment():
+    rows = _rows()
+    fig = gp.plot_damping_effect(rows)
+    ax_n, ax_d, _ = fig.axes
+    s = gp.aggregate(rows, "rpm", "carrier.De", by="diameter_mm")
+    np.testing.assert_allclose(ax_n.containers[0].lines[0].get_ydata(), 100 * s[4.0]["mean"])
+    marks = {(float(ln.get_xdata()[0]), float(ln.get_ydata()[0])) for ln in ax_n.lines
+             if ln.get_label().startswith("experiment")}
+    assert marks == {(600.0, 20.0), (1200.0, 30.0)}
+    assert {float(ln.get_xdata()[0]) for ln in ax_d.lines if "best" in ln.get_label()} == {4.0, 5.0}
+    with pytest.raises(ValueError, match="carrier"):
+        gp.plot_damping_effect([{"rpm": 600.0, "diameter_mm": 4.0}])

@@ -1,0 +1,228 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+# ---
+
+# %% [markdown]
+# # 4. Dissipation vs particle size, load and speed
+#
+# The paper (Xiao et al. 2016, Sec. 4.2, Figs. 16–19): the dissipated energy over time recurs
+# with the mesh excitation (Fig. 16); smaller particles collide more often but dissipate less
+# per collision (Fig. 17); the total dissipation is largest at 4–5 mm for every load class
+# (Fig. 18) and every speed 200–1200 rpm (Fig. 19). This notebook runs the same studies with
+# `gearpd_jax.simulate` over an ensemble of random packings (seeds), and splits the dissipation
+# into normal damping, tangential damping and sliding, and rolling friction.
+#
+# **Quick setting** (`GEARPD_QUICK=1`, what the tests run; illustrative, *not* the paper's
+# case): the paper's 15 mm hole made 10 mm deep, 4 and 5 mm spheres (19 and 10 of them at
+# ψ = 0.6), the sine shaker at the mesh frequency 24·n/60 Hz (200 m/s²) in place of the gear
+# solve, 2 ms of settling and a 2 ms window (half a mesh period at 600 rpm), 2 seeds at 600 rpm,
+# one seed per extra amplitude (the quick stand-in for the load class) and speed. All cases of a
+# diameter share one time step and pair-list cadence, so they share one compiled program
+# (`simulate` caches it for the session); notebook 6 runs the same cases with the same program.
+# Measured on the shared 2-core machine: see `docs/results.md` (about a minute of CPU standalone,
+# almost all of it JAX/jax-md start-up and, per particle count, ~17 s CPU of pair-list
+# allocation, initial-state and chunk compilation; a further case of a compiled count ~1–2 s).
+#
+# **Full setting** (not run here; the paper's study): the 15 × 10 mm hole with ψ = 0.6 and
+# diameters 1–9 mm (from 6 mm on the packing generator cannot place ψ = 0.6 of them in the
+# 10 mm deep hole: those cases are reported and skipped; `gearpd sweep` caps the count), the gear-mesh excitation (`xiao2016` preset) for load classes 1–7 at 600 rpm and for
+# 200–1200 rpm at class 4, 20 ms settling, two mesh periods measured, 4 seeds. Estimated from
+# the engine's measured rates (0.24–0.38 M particle-steps/s warm, `docs/performance.md`; dt ≈
+# 1.2e-7 s · d/mm): a case costs about 2.9e8/d⁴ particle-steps (d in mm) — ~20 min at 1 mm
+# (N ≈ 1200), ~75 s at 2 mm, ~15 s at 3 mm, ~10–15 s from 4 mm on (overheads and compilation
+# dominate) — ~23 min per (condition, seed) over the 9 diameters; 12 conditions × 4 seeds ≈
+# 18 h on this 2-core machine (~2.5 h without the 1 mm spheres). A batch job (`gearpd sweep`
+# for the dissipation totals), not a notebook run.
+
+# %%
+import os
+import time
+
+import numpy as np
+
+import gearpd_jax as gp
+
+QUICK = os.environ.get("GEARPD_QUICK") == "1"
+OUT = os.environ.get("GEARPD_FIGURES", "docs/figures")
+os.makedirs(OUT, exist_ok=True)
+CPU0, WALL0 = time.process_time(), time.perf_counter()
+
+
+def save(fig, name):
+    if QUICK:
+        fig.suptitle("quick setting (illustrative, not the paper case)", fontsize=9, color="C3")
+    fig.savefig(os.path.join(OUT, name), dpi=110)
+
+if QUICK:
+    DIAMETERS = (4.0, 5.0)
+    SEEDS = (0, 1)
+    BASE_RPM = 600.0
+    AMPLITUDES = (400.0,)  # m/s², beside the base 200 m/s² (quick stand-in for the load)
+    SPEEDS = (400.0, 1200.0)  # rpm, beside the base 600 rpm
+    SPEED_DIAMETERS = DIAMETERS
+    EXTRA_SEEDS = (0,)
+    common = {"hole_depth_mm": 10.0, "excitation": "sine", "sine_accel": 200.0, "settle": 0.002,
+                  "duration": 0.002, "carrier": True}
+else:
+    DIAMETERS = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0)
+    SEEDS = (0, 1, 2, 3)
+    BASE_RPM = 600.0
+    LOAD_CLASSES = (1, 2, 3, 4, 5, 6, 7)
+    SPEEDS = (200.0, 400.0, 800.0, 1000.0, 1200.0)
+    SPEED_DIAMETERS = DIAMETERS
+    EXTRA_SEEDS = SEEDS
+    common = {"hole_depth_mm": 10.0, "excitation": "gear", "gear_preset": "xiao2016", "load_class": 4,
+                  "settle": 0.02, "carrier": True}
+
+
+def mesh_period(rpm):
+    return 60.0 / (24 * rpm)
+
+
+def config(d, rpm, seed, **kw):
+    c = dict(common, diameter_mm=d, rpm=rpm, seed=seed, **kw)
+    if c["excitation"] == "sine":
+        c["sine_freq"] = 24 * rpm / 60.0  # the mesh frequency of the 24-tooth gear
+    if not QUICK:
+        c.setdefault("duration", 2 * mesh_period(rpm))
+    return gp.SimulationConfig(**c)
+
+
+# %% [markdown]
+# ## The cases, and one time step and cadence per diameter
+# Every case of a diameter takes the smallest default time step and pair-list cadence over its
+# speeds (the fastest speed's): then its cases differ only in array values (speed, amplitude,
+# frequency, seed, carrier parameters) and `simulate` compiles its chunk program once.
+
+# %%
+cases = []  # (tag, config)
+for d in DIAMETERS:
+    for s in SEEDS:
+        cases.append(("base", config(d, BASE_RPM, s)))
+    if QUICK:
+        for a in AMPLITUDES:
+            for s in EXTRA_SEEDS:
+                cases.append(("load", config(d, BASE_RPM, s, sine_accel=a)))
+    else:
+        for lc in LOAD_CLASSES:
+            if lc != common["load_class"]:
+                for s in EXTRA_SEEDS:
+                    cases.append(("load", config(d, BASE_RPM, s, load_class=lc)))
+for d in SPEED_DIAMETERS:
+    for n in SPEEDS:
+        for s in EXTRA_SEEDS:
+            cases.append(("speed", config(d, n, s)))
+
+# Pair slots per particle: in the quick setting the full list N(N-1)/2 (N <= 19), so that every
+# seed gets the same pair capacity and hence the same compiled program.
+PAIRS = 64 if QUICK else 7
+settings = {}
+for d in DIAMETERS:
+    if QUICK:  # over the quick design conditions (notebook 6 uses the same: same programs)
+        settings[d] = gp.shared_step(config(d, n, 0, sine_accel=a)
+                                     for n in (BASE_RPM,) + SPEEDS for a in (200.0,) + AMPLITUDES)
+    else:  # the gear's table differs per case: no shared program; each its own default
+        settings[d] = (None, None)
+print(f"{len(cases)} cases; per diameter (dt s, cadence): "
+      + ", ".join(f"{d:g} mm: ({v[0]:.3g}, {v[1]})" if v[0] else f"{d:g} mm: default"
+                  for d, v in settings.items()))
+
+# %%
+results = []
+for k, (tag, cfg) in enumerate(cases):
+    dt, cadence = settings[cfg.diameter_mm]
+    if dt is not None:
+        cfg = cfg.replace(dt=dt)
+    try:
+        res = gp.simulate(cfg, progress=not QUICK, rebuild_every=cadence,
+                          min_pairs_per_particle=PAIRS)
+    except ValueError as e:
+        if QUICK:
+            raise
+        print(f"skipped d={cfg.diameter_mm:g} mm, {cfg.rpm:g} rpm, seed {cfg.seed}: {e}")
+        continue
+    row = dict(res.summary, tag=tag, sine_accel=cfg.sine_accel)
+    results.append((res, row))
+    if not QUICK or k < 3:
+        print(f"{tag:5s} d={cfg.diameter_mm:g} mm {cfg.rpm:g} rpm seed {cfg.seed}: "
+              f"N={row['n_particles']}, dissipated {row['dissipated_J']['total']:.3e} J, "
+              f"collisions {row['collisions']}, compile {row['compile_time_s']:.1f} s")
+rows = [r for _, r in results]
+print(f"ran {len(rows)} cases in {time.process_time() - CPU0:.1f} s CPU, "
+      f"{time.perf_counter() - WALL0:.1f} s wall")
+
+# %% [markdown]
+# ## Checks: every case's energy ledger closes, the split sums to the total, particles collide
+
+# %%
+for r in rows:
+    d = r["dissipated_J"]
+    assert r["energy_balance_rel_error"] < 0.01, r["energy_balance_rel_error"]
+    assert abs(d["normal"] + d["tangential"] + d["rolling"] - d["total"]) <= 1e-12 * max(d["total"], 1e-30)
+    assert d["total"] > 0 and min(d["normal"], d["tangential"], d["rolling"]) >= 0
+    assert r["collisions"]["particle_particle"] > 0 and r["collisions"]["particle_wall"] > 0
+print("max energy balance error "
+      f"{100 * max(r['energy_balance_rel_error'] for r in rows):.3f} % over {len(rows)} cases")
+
+# %% [markdown]
+# ## Time history of the dissipation (the paper's Fig. 16)
+# Cumulative dissipation and its rate over the measured window, seed 0 at the base speed, one
+# curve per diameter. The paper's peak "at about 0.0215 s" is on its own clock (start-up
+# included); ours counts from the end of settling.
+
+# %%
+hist = {f"{r['diameter_mm']:g} mm": res for res, r in results
+        if r["tag"] == "base" and r["seed"] == SEEDS[0]}
+fig = gp.plot_dissipation_history(hist, mesh_period=mesh_period(BASE_RPM))
+save(fig, "04_dissipation_history.png")
+for res in hist.values():
+    rec = res.records
+    tot = rec["dissip_normal"] + rec["dissip_tangential"] + rec["dissip_rolling"]
+    assert np.all(np.diff(tot) >= -1e-15), "cumulative dissipation decreased"
+    np.testing.assert_allclose(tot[-1], res.summary["dissipated_J"]["total"], rtol=1e-9)
+
+# %% [markdown]
+# ## Collisions per size (Fig. 17) and the normal / tangential / rolling split
+
+# %%
+base = [r for r in rows if r["tag"] == "base"]
+fig = gp.plot_collision_counts(base)
+save(fig, "04_collision_counts.png")
+fig = gp.plot_dissipation_split(base)
+save(fig, "04_dissipation_split.png")
+coll = gp.aggregate(base, "diameter_mm", lambda r: sum(r["collisions"].values()))[None]
+per = gp.aggregate(base, "diameter_mm", lambda r: r["dissipated_J"]["total"] / sum(r["collisions"].values()))[None]
+share_t = gp.aggregate(base, "diameter_mm", lambda r: r["dissipated_J"]["tangential"] / r["dissipated_J"]["total"])[None]
+for d, c, e, st in zip(coll["x"], coll["mean"], per["mean"], share_t["mean"]):
+    print(f"{d:g} mm: {c:.0f} collisions, {e:.2e} J per collision, tangential share {100 * st:.0f} %")
+
+# %% [markdown]
+# ## Total dissipation vs diameter for the load (Fig. 18) and vs speed (Fig. 19)
+# Ensemble mean ± standard error over the seeds (cases with one seed have no bar). In the quick
+# setting the shaker amplitude stands for the load class (the gear's excitation grows with the
+# load, notebook 2); the full setting uses the gear-mesh excitation's load classes 1–7.
+
+# %%
+load_rows = [r for r in rows if r["tag"] in ("base", "load")]
+if QUICK:
+    load_rows = [r for r in load_rows if r["seed"] in EXTRA_SEEDS]  # the same seeds per curve
+fig = gp.plot_dissipation_sweep(load_rows, x="diameter_mm",
+                                by="sine_accel" if QUICK else "load_class",
+                                title="dissipation vs diameter (Fig. 18 analogue)")
+save(fig, "04_dissipation_vs_diameter.png")
+
+speed_rows = [r for r in rows if r["tag"] == "speed"
+              or (r["tag"] == "base" and r["diameter_mm"] in SPEED_DIAMETERS and r["seed"] in EXTRA_SEEDS)]
+fig = gp.plot_dissipation_sweep(speed_rows, x="rpm", by="diameter_mm",
+                                title="dissipation vs speed (Fig. 19 analogue)")
+save(fig, "04_dissipation_vs_speed.png")
+for g, s in gp.aggregate(speed_rows, "rpm", "dissipated_J.total", "diameter_mm").items():
+    print(f"{g:g} mm: " + ", ".join(f"{n:g} rpm {m:.2e} J" for n, m in zip(s["x"], s["mean"])))
+    assert np.all(np.isfinite(s["mean"]))
+stats = gp.aggregate(base, "diameter_mm", "dissipated_J.total")[None]
+print("base ensemble (J): " + ", ".join(f"{d:g} mm {m:.2e} ± {e:.1e}"
+                                        for d, m, e in zip(stats["x"], stats["mean"], stats["stderr"])))
+assert np.all(stats["n"] == len(SEEDS)) and np.all(np.isfinite(stats["stderr"]))
+print(f"notebook: {time.process_time() - CPU0:.1f} s CPU, {time.perf_counter() - WALL0:.1f} s wall")

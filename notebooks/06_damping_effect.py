@@ -1,0 +1,146 @@
+# ---
+# jupyter:
+#   jupytext:
+#     formats: py:percent
+# ---
+
+# %% [markdown]
+# # 6. Damping effect De (Eq. 17)
+#
+# The paper's experiment (Xiao et al. 2016, Sec. 5): the particle dampers cut the gear's
+# acceleration by about 20 % at 600 rpm and by more than 30 % at 1200 rpm; the best measured
+# diameter is 4 mm (5 mm in the paper's own simulation). Eq. 17:
+# De = 1 − ∫a_p² dt / ∫a_e² dt, the accelerations with (p) and without (e) particles.
+#
+# Here the hole rides on the paper's equivalent carrier (Eq. 2: Me, Ke, Ce from Eqs. 9–12 at each
+# speed, `carrier=True`), two-way coupled to the particles. `simulate` integrates the carrier
+# with the particles and, with the same scheme and excitation, without them, and reports
+# De = 1 − ∫a_p²/∫a_e² of the hole's absolute tangential acceleration (the one direction the
+# carrier moves in) over the measured window.
+#
+# **Quick setting** (`GEARPD_QUICK=1`, the tests; illustrative, *not* the paper's case): the
+# cases of notebook 4's quick setting (4 and 5 mm spheres in a 15 × 10 mm hole, the sine shaker
+# at the mesh frequency, 2 ms settling, a 2 ms window) with the same time steps and cadences, so
+# in one session (the test suite) they reuse notebook 4's compiled programs. **Full setting**
+# (not run here): diameters 1–5 mm (ψ = 0.6 of larger spheres does not fit a 10 mm deep hole),
+# 200–1200 rpm, the gear-mesh excitation (`xiao2016`, load class 4), 20 ms settling, ten mesh
+# periods measured (the carrier's natural period is 0.1–0.2 s, so De needs long windows), 4
+# seeds: 5 diameters × 6 speeds × 4 seeds = 120 cases, on average ~2.5× notebook 4's simulated
+# time per case (145 ms at 200 rpm, 41 ms at 1200 rpm): ~50 min per case at 1 mm (24 cases ≈
+# 20 h), ~3 min at 2 mm, under a minute from 3 mm on — about 22 h of CPU on this 2-core machine,
+# a batch job. Quick-setting run times: `docs/results.md`.
+
+# %%
+import os
+import time
+
+import numpy as np
+
+import gearpd_jax as gp
+from gearpd_jax import _paper
+
+QUICK = os.environ.get("GEARPD_QUICK") == "1"
+OUT = os.environ.get("GEARPD_FIGURES", "docs/figures")
+os.makedirs(OUT, exist_ok=True)
+CPU0, WALL0 = time.process_time(), time.perf_counter()
+
+
+def save(fig, name):
+    if QUICK:
+        fig.suptitle("quick setting (illustrative, not the paper case)", fontsize=9, color="C3")
+    fig.savefig(os.path.join(OUT, name), dpi=110)
+
+if QUICK:  # notebook 4's quick cases (same dt and cadence per diameter: same programs)
+    DIAMETERS = (4.0, 5.0)
+    SPEEDS = (400.0, 600.0, 1200.0)
+    SEEDS = (0, 1)
+    common = {"hole_depth_mm": 10.0, "excitation": "sine", "sine_accel": 200.0, "settle": 0.002,
+                  "duration": 0.002, "carrier": True}
+    PAIRS = 64
+else:
+    DIAMETERS = (1.0, 2.0, 3.0, 4.0, 5.0)
+    SPEEDS = (200.0, 400.0, 600.0, 800.0, 1000.0, 1200.0)
+    SEEDS = (0, 1, 2, 3)
+    common = {"hole_depth_mm": 10.0, "excitation": "gear", "gear_preset": "xiao2016", "load_class": 4,
+                  "settle": 0.02, "carrier": True}
+    PAIRS = 7
+
+
+def mesh_period(rpm):
+    return 60.0 / (24 * rpm)
+
+
+def config(d, rpm, seed):
+    c = dict(common, diameter_mm=d, rpm=rpm, seed=seed)
+    if c["excitation"] == "sine":
+        c["sine_freq"] = 24 * rpm / 60.0
+    else:
+        c["duration"] = 10 * mesh_period(rpm)
+    return gp.SimulationConfig(**c)
+
+
+def run_all():
+    cases = []
+    for d in DIAMETERS:
+        for n in SPEEDS:
+            # the quick setting runs two seeds at 600 rpm (notebook 4's base cases), one elsewhere
+            seeds = SEEDS if (not QUICK or n == 600.0) else SEEDS[:1]
+            cases += [config(d, n, s) for s in seeds]
+    # notebook 4's per-diameter settings: over its quick speeds and shaker amplitudes
+    settings = {}
+    for d in DIAMETERS:
+        if QUICK:
+            settings[d] = gp.shared_step(config(d, n, 0).replace(sine_accel=a)
+                                         for n in SPEEDS for a in (200.0, 400.0))
+        else:
+            settings[d] = (None, None)
+    rows = []
+    for cfg in cases:
+        dt, cadence = settings[cfg.diameter_mm]
+        res = gp.simulate(cfg if dt is None else cfg.replace(dt=dt), progress=not QUICK,
+                          rebuild_every=cadence, min_pairs_per_particle=PAIRS)
+        rows.append(res.summary)
+    return rows
+
+
+rows = run_all()
+print(f"{len(rows)} cases in {time.process_time() - CPU0:.1f} s CPU, "
+      f"{time.perf_counter() - WALL0:.1f} s wall")
+
+# %% [markdown]
+# ## The carrier's acceleration with and without particles
+
+# %%
+for r in rows:
+    c = r["carrier"]
+    assert np.isfinite(c["De"]) and c["accel_rms_empty_m_s2"] > 0 and c["accel_rms_m_s2"] > 0
+    # Eq. 17 from the two rms values (same window): De = 1 − (a_p / a_e)²
+    np.testing.assert_allclose(c["De"], 1 - (c["accel_rms_m_s2"] / c["accel_rms_empty_m_s2"]) ** 2,
+                               rtol=1e-6, atol=1e-9)
+    assert r["energy_balance_rel_error"] < 0.01
+print(" d (mm)   rpm  seed   Me (kg)  Ke (N/m)   a_rms with / without (m/s²)   De (%)")
+for r in rows:
+    c = r["carrier"]
+    print(f"{r['diameter_mm']:6g} {r['rpm']:5g} {r['seed']:5d} {c['mass_kg']:9.3f} "
+          f"{c['stiffness_N_per_m']:9.0f}   {c['accel_rms_m_s2']:10.3g} / {c['accel_rms_empty_m_s2']:<10.3g}"
+          f"   {100 * c['De']:7.1f}")
+
+# %% [markdown]
+# ## De vs speed and diameter, beside the experiment
+
+# %%
+fig = gp.plot_damping_effect(rows)
+save(fig, "06_damping_effect.png")
+by_speed = gp.aggregate(rows, "rpm", "carrier.De")[None]
+for n, m in zip(by_speed["x"], by_speed["mean"]):
+    ref = _paper.EXPERIMENT_DE.get(int(n))
+    print(f"{n:g} rpm: De = {100 * m:+.1f} % (mean over diameters and seeds)"
+          + (f"; experiment {'>' if int(n) in _paper.EXPERIMENT_DE_LOWER_BOUND else '≈'}"
+             f"{100 * ref:.0f} %" if ref else ""))
+at_ref = [r for r in rows if r["rpm"] == 600.0]
+by_d = gp.aggregate(at_ref, "diameter_mm", "carrier.De")[None]
+best = by_d["x"][int(np.argmax(by_d["mean"]))]
+print("600 rpm: " + ", ".join(f"{d:g} mm De = {100 * m:+.1f} %" for d, m in zip(by_d["x"], by_d["mean"]))
+      + f"; largest at {best:g} mm (experiment {_paper.EXPERIMENT_BEST_DIAMETER_MM:g} mm, "
+      f"paper's simulation {_paper.SIMULATION_BEST_DIAMETER_MM:g} mm)")
+print(f"notebook: {time.process_time() - CPU0:.1f} s CPU, {time.perf_counter() - WALL0:.1f} s wall")
