@@ -1,10 +1,14 @@
 """Throughput of the damper case: particle-steps per second, compile time, peak memory.
 
-Each case runs in its own subprocess (so peak RSS is per case). Cases: N ≈ 30, 300, 3000
-(diameters 5, 2.2, 1 mm... chosen to give those counts in the 15 × 30 mm hole at ψ = 0.6), in
+Each case runs in its own subprocess (so peak RSS is per case). Cases: N = 45, 304, 3037
+(3 mm in the 15 × 10 mm hole, 2 mm in 15 × 20 mm, 1 mm in 15 × 25 mm, ψ = 0.6), in
 float64 and float32. Writes ``benchmarks/results/throughput.json`` and prints a table.
 
-    python benchmarks/throughput.py [--steps 4000] [--out benchmarks/results/throughput.json]
+    python benchmarks/throughput.py [--steps 4000] [--compare-xla-flags] [--out benchmarks/results/throughput.json]
+
+CPU time (process_time) is reported next to wall time: on a shared machine it is the steadier
+figure. ``--compare-xla-flags`` also runs each case with ``GEARPD_KEEP_XLA_FLAGS=1`` (XLA's
+defaults, see gearpd_jax/_xla_flags.py).
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ import sys
 import time
 
 CASES = [  # (label, diameter_mm, hole_depth_mm, fill)
-    ("N~30", 3.0, 10.0, 0.4),
+    ("N=45", 3.0, 10.0, 0.6),  # issue 6's damper case: 15 × 10 mm hole, 3 mm spheres
     ("N~300", 2.0, 20.0, 0.6),
     ("N~3000", 1.0, 25.0, 0.6),
 ]
@@ -42,17 +46,20 @@ def run_case(diameter, depth, fill, precision, steps):
     compile_s = time.perf_counter() - t0
     state, _ = fn(model, state)  # warm-up (settles a little, too)
     jax.block_until_ready(state)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     state, _ = fn(model, state)
     jax.block_until_ready(state)
     run_s = time.perf_counter() - t0
+    cpu_s = time.process_time() - c0
     n_steps = n_blocks * model.rebuild_every
     return {
         "n_particles": model.n, "precision": precision, "steps": n_steps,
         "rebuild_every": model.rebuild_every, "pair_capacity": int(state.pairs.idx.shape[1]),
         "overflow": bool(state.ledger.overflow), "dt_s": float(model.dt),
-        "compile_time_s": compile_s, "run_time_s": run_s,
+        "compile_time_s": compile_s, "run_time_s": run_s, "cpu_time_s": cpu_s,
         "particle_steps_per_s": model.n * n_steps / run_s,
+        "particle_steps_per_cpu_s": model.n * n_steps / cpu_s,
+        "xla_flags": os.environ.get("XLA_FLAGS", ""), "load_average_1min": os.getloadavg()[0],
         "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
 
@@ -61,6 +68,9 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=4000)
     ap.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results", "throughput.json"))
+    ap.add_argument("--precisions", default="64,32", help="comma list of 64 and/or 32")
+    ap.add_argument("--compare-xla-flags", action="store_true",
+                    help="run every case twice: with gearpd's XLA:CPU flag and with GEARPD_KEEP_XLA_FLAGS=1")
     ap.add_argument("--case", nargs=4, metavar=("D", "DEPTH", "FILL", "PREC"), help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.case:
@@ -68,18 +78,25 @@ def main():
         print(json.dumps(run_case(float(d), float(depth), float(fill), int(prec), a.steps)))
         return
     rows = []
+    variants = [("library", {}), ("keep", {"GEARPD_KEEP_XLA_FLAGS": "1"})] if a.compare_xla_flags \
+        else [("library", {})]
     for label, d, depth, fill in CASES:
-        for prec in (64, 32):
+        precs = [int(p) for p in a.precisions.split(",")]
+        for prec, (flags, env) in ((p, v) for p in precs for v in variants):
             r = subprocess.run([sys.executable, __file__, "--steps", str(a.steps), "--case",
-                                str(d), str(depth), str(fill), str(prec)], capture_output=True, text=True)
+                                str(d), str(depth), str(fill), str(prec)], capture_output=True, text=True,
+                               env={**os.environ, **env})
             if r.returncode != 0:
                 print(r.stderr[-2000:], file=sys.stderr)
                 continue
-            row = {"case": label, "diameter_mm": d, **json.loads(r.stdout.strip().splitlines()[-1])}
+            row = {"case": label, "diameter_mm": d, "flags": flags,
+                   **json.loads(r.stdout.strip().splitlines()[-1])}
             rows.append(row)
-            print(f"{label:7s} N={row['n_particles']:5d} f{prec}  {row['particle_steps_per_s'] / 1e6:6.2f} M "
-                  f"particle-steps/s  compile {row['compile_time_s']:5.1f} s  peak RSS {row['peak_rss_MB']:6.0f} MB",
-                  flush=True)
+            print(f"{label:7s} N={row['n_particles']:5d} f{prec} {flags:8s} "
+                  f"{row['particle_steps_per_s'] / 1e6:6.2f} M particle-steps/s "
+                  f"({row['particle_steps_per_cpu_s'] / 1e6:5.2f} M per CPU-s)  compile "
+                  f"{row['compile_time_s']:5.1f} s  peak RSS {row['peak_rss_MB']:6.0f} MB  "
+                  f"load {row['load_average_1min']:.1f}", flush=True)
     os.makedirs(os.path.dirname(a.out), exist_ok=True)
     meta = {"date": time.strftime("%Y-%m-%d"), "machine": platform.platform(), "cpus": os.cpu_count(),
             "python": platform.python_version(), "steps": a.steps}
