@@ -30,7 +30,8 @@ Public API (all SI units unless a name says otherwise):
   :func:`plot_particle_bed` (Fig. 14), :func:`plot_particle_snapshots` (Fig. 15),
   :func:`plot_dissipation_history` (Fig. 16), :func:`plot_collision_counts` (Fig. 17),
   :func:`plot_dissipation_sweep` (Figs. 18–19), :func:`plot_dissipation_split`,
-  :func:`plot_damping_effect` (Eq. 17), and :func:`aggregate` (ensemble mean and standard error
+  :func:`plot_damping_effect` (Eq. 17), :func:`plot_search` (the optimum search against the
+  brute-force sweep), and :func:`aggregate` (ensemble mean and standard error
   of result summaries);
 * outputs: :func:`write_outputs` (result.json, energy.csv, VTK snapshots),
   :func:`write_vtk` (one legacy-VTK particle snapshot for ParaView).
@@ -108,6 +109,7 @@ from ._plot import (  # noqa: E402
     plot_mesh_stiffness as plot_mesh_stiffness,
     plot_particle_bed as plot_particle_bed,
     plot_particle_snapshots as plot_particle_snapshots,
+    plot_search as plot_search,
 )
 from ._packing import particle_count as particle_count, random_packing as random_packing  # noqa: E402
 from ._torsional import (  # noqa: E402

@@ -727,3 +727,54 @@ def plot_damping_effect(rows, *, paper: bool = True):
         ax.grid(alpha=0.3)
         ax.legend(fontsize=7)
     return fig
+
+
+def plot_search(result: dict, iterates=None):
+    """The optimum search against the brute-force sweep (notebook 05).
+
+    Args:
+        result: the object ``gearpd optimize --compare-bruteforce --json`` prints (``optimum``,
+            ``bruteforce.curve``, ``cost_simulation_equivalents``).
+        iterates: rows of ``iterates.jsonl`` (``design``, ``objective`` in J per mesh cycle,
+            ``start``, ``iteration``); default: none drawn.
+
+    Left: dissipation per mesh cycle (J) vs diameter (mm), the sweep with ± one standard error
+    over the ensemble (capped counts hollow), the search's iterates joined in order; right: the
+    cost of each in simulation-equivalents.
+    """
+    import matplotlib.pyplot as plt
+
+    curve = result["bruteforce"]["curve"]
+    d = np.array([c["diameter_mm"] for c in curve], float)
+    e = np.array([c["dissipated_per_cycle_J"] for c in curve], float)
+    se = np.array([c.get("stderr_per_cycle_J", 0.0) for c in curve], float)
+    capped = np.array([str(c.get("status", "")).startswith("capped") for c in curve])
+    fig, (ax, axc) = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True,
+                                  gridspec_kw={"width_ratios": [3, 1]})
+    ax.errorbar(d[~capped], e[~capped], yerr=se[~capped], fmt="o-", color="C0", capsize=3,
+                label="brute force (± SE over seeds)")
+    if capped.any():
+        ax.errorbar(d[capped], e[capped], yerr=se[capped], fmt="o", mfc="none", color="C0",
+                    capsize=3, label="brute force, count capped at the packable number")
+    if iterates:
+        for s in sorted({int(r.get("start", 0)) for r in iterates}):
+            rows = sorted((r for r in iterates if int(r.get("start", 0)) == s),
+                          key=lambda r: r["iteration"])
+            x = [r["design"]["diameter"] for r in rows]
+            y = [r["objective"] for r in rows]
+            ax.plot(x, y, "s--", color=f"C{1 + s}", label=f"search iterates (start {s})")
+            for r, xi, yi in zip(rows, x, y):
+                ax.annotate(str(r["iteration"]), (xi, yi), textcoords="offset points", xytext=(4, 4),
+                            fontsize=7)
+    opt = result["optimum"]
+    ax.axvline(opt["diameter_mm"], color="C3", lw=1, label=f"search optimum {opt['diameter_mm']:.2f} mm")
+    ax.axvline(result["bruteforce"]["optimum_diameter_mm"], color="C0", lw=1, ls=":",
+               label=f"brute-force optimum {result['bruteforce']['optimum_diameter_mm']:.2f} mm")
+    ax.set_xlabel("particle diameter (mm)")
+    ax.set_ylabel("dissipation per mesh cycle (J)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    costs = [result["cost_simulation_equivalents"], result["bruteforce"]["cost_simulation_equivalents"]]
+    axc.bar(["search", "brute force"], costs, color=["C3", "C0"])
+    axc.set_ylabel("cost (simulation-equivalents)")
+    return fig

@@ -255,3 +255,27 @@ def test_damping_effect_draws_de_in_percent_and_the_experiment():
     assert {float(ln.get_xdata()[0]) for ln in ax_d.lines if "best" in ln.get_label()} == {4.0, 5.0}
     with pytest.raises(ValueError, match="carrier"):
         gp.plot_damping_effect([{"rpm": 600.0, "diameter_mm": 4.0}])
+
+
+def test_plot_search_draws_the_curve_and_the_iterates():
+    result = {
+        "optimum": {"diameter_mm": 2.5, "dissipated_per_cycle_J": 3.0},
+        "cost_simulation_equivalents": 7.0,
+        "bruteforce": {"optimum_diameter_mm": 2.0, "cost_simulation_equivalents": 3.0, "curve": [
+            {"diameter_mm": 1.0, "dissipated_per_cycle_J": 1.0, "stderr_per_cycle_J": 0.1, "status": "ok"},
+            {"diameter_mm": 2.0, "dissipated_per_cycle_J": 3.5, "stderr_per_cycle_J": 0.2, "status": "ok"},
+            {"diameter_mm": 3.0, "dissipated_per_cycle_J": 2.0, "stderr_per_cycle_J": 0.3, "status": "capped: 4"},
+        ]},
+    }
+    its = [{"start": 0, "iteration": k, "design": {"diameter": d}, "objective": o}
+           for k, (d, o) in enumerate([(3.0, 2.0), (2.5, 3.0)])]
+    fig = gp.plot_search(result, its)
+    ax, axc = fig.axes[:2]
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    it = lines["search iterates (start 0)"]
+    np.testing.assert_array_equal(it.get_xdata(), [3.0, 2.5])
+    np.testing.assert_array_equal(it.get_ydata(), [2.0, 3.0])
+    # the uncapped sweep points, in order
+    whole = [ln for ln in ax.get_lines() if list(ln.get_xdata()) == [1.0, 2.0]]
+    assert whole and list(whole[0].get_ydata()) == [1.0, 3.5]
+    assert [p.get_height() for p in axc.patches] == [7.0, 3.0]
