@@ -194,16 +194,31 @@ def shared_step(configs) -> tuple[float, int]:
     return float(dt), int(cadence)
 
 
+def _pair_count(pos, cutoff: float) -> int:
+    """Pairs i < j closer than ``cutoff`` (host-side numpy, rows in chunks)."""
+    p = np.asarray(jax.lax.stop_gradient(pos), float)
+    c2, total = cutoff * cutoff, 0
+    for a in range(0, p.shape[0], 512):
+        d2 = np.sum((p[a:a + 512, None, :] - p[None, :, :]) ** 2, axis=-1)
+        total += int(np.count_nonzero(d2 < c2))
+    return (total - p.shape[0]) // 2
+
+
 def allocate_pairs(model: Model, pos, extra_capacity: int = 0, old=None, min_per_particle: int = 7):
     """Host-side pair-list allocation; capacity at least ``min_per_particle`` pairs per particle
-    (about 7 in a dense bed, counting the skin), so that a settling bed rarely overflows."""
+    (about 7 in a dense bed, counting the skin), so that a settling bed rarely overflows.
+
+    jax-md sizes the list as ⌊pairs · capacity_multiplier⌋ + N · extra; the pairs are counted
+    here first so that one allocation (hundreds of small eager kernels) usually suffices."""
     n = model.n
     shifted = jnp.asarray(pos, model.radius.dtype) + model.origin_shift
-    base = _pairs.allocate(shifted, model.box, model.cutoff, model.capacity_multiplier,
-                           extra_capacity, old=old)
     need = min(min_per_particle * n, n * (n - 1) // 2)
-    if base.idx.shape[1] < need:
-        extra = int(math.ceil((need - base.idx.shape[1]) / n)) + extra_capacity
+    guess = int(_pair_count(shifted, model.cutoff) * model.capacity_multiplier)
+    extra = extra_capacity + max(0, math.ceil((need - guess) / max(n, 1)))
+    base = _pairs.allocate(shifted, model.box, model.cutoff, model.capacity_multiplier,
+                           extra, old=old)
+    if base.idx.shape[1] < need:  # the count above disagreed with jax-md's: top up once
+        extra = int(math.ceil((need - base.idx.shape[1]) / n)) + extra
         base = _pairs.allocate(shifted, model.box, model.cutoff, model.capacity_multiplier,
                                extra, old=old)
     return base
