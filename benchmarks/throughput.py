@@ -8,7 +8,9 @@ float64 and float32. Writes ``benchmarks/results/throughput.json`` and prints a 
 
 CPU time (process_time) is reported next to wall time: on a shared machine it is the steadier
 figure. ``--compare-xla-flags`` also runs each case with ``GEARPD_KEEP_XLA_FLAGS=1`` (XLA's
-defaults, see gearpd_jax/_xla_flags.py).
+defaults, see gearpd_jax/_xla_flags.py). ``--compare-kernels`` also runs each case with
+``GEARPD_KERNEL=jax`` (the pure-JAX contact kernel instead of the native one, see
+gearpd_jax/_native).
 """
 
 from __future__ import annotations
@@ -59,9 +61,17 @@ def run_case(diameter, depth, fill, precision, steps):
         "compile_time_s": compile_s, "run_time_s": run_s, "cpu_time_s": cpu_s,
         "particle_steps_per_s": model.n * n_steps / run_s,
         "particle_steps_per_cpu_s": model.n * n_steps / cpu_s,
+        "kernel": _native_kernel(model),
         "xla_flags": os.environ.get("XLA_FLAGS", ""), "load_average_1min": os.getloadavg()[0],
         "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
+
+
+def _native_kernel(model):
+    from gearpd_jax import _native
+    from gearpd_jax._forces import native_supports
+
+    return "native" if _native.resolve(model.kernel) == "native" and native_supports(model) else "jax"
 
 
 def main():
@@ -71,6 +81,8 @@ def main():
     ap.add_argument("--precisions", default="64,32", help="comma list of 64 and/or 32")
     ap.add_argument("--compare-xla-flags", action="store_true",
                     help="run every case twice: with gearpd's XLA:CPU flag and with GEARPD_KEEP_XLA_FLAGS=1")
+    ap.add_argument("--compare-kernels", action="store_true",
+                    help="run every case twice: native contact kernel and GEARPD_KERNEL=jax")
     ap.add_argument("--case", nargs=4, metavar=("D", "DEPTH", "FILL", "PREC"), help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.case:
@@ -78,8 +90,11 @@ def main():
         print(json.dumps(run_case(float(d), float(depth), float(fill), int(prec), a.steps)))
         return
     rows = []
-    variants = [("library", {}), ("keep", {"GEARPD_KEEP_XLA_FLAGS": "1"})] if a.compare_xla_flags \
-        else [("library", {})]
+    variants = [("library", {})]
+    if a.compare_xla_flags:
+        variants.append(("keep", {"GEARPD_KEEP_XLA_FLAGS": "1"}))
+    if a.compare_kernels:
+        variants.append(("jax-kernel", {"GEARPD_KERNEL": "jax"}))
     for label, d, depth, fill in CASES:
         precs = [int(p) for p in a.precisions.split(",")]
         for prec, (flags, env) in ((p, v) for p in precs for v in variants):
@@ -92,7 +107,7 @@ def main():
             row = {"case": label, "diameter_mm": d, "flags": flags,
                    **json.loads(r.stdout.strip().splitlines()[-1])}
             rows.append(row)
-            print(f"{label:7s} N={row['n_particles']:5d} f{prec} {flags:8s} "
+            print(f"{label:7s} N={row['n_particles']:5d} f{prec} {flags:10s} {row['kernel']:6s} "
                   f"{row['particle_steps_per_s'] / 1e6:6.2f} M particle-steps/s "
                   f"({row['particle_steps_per_cpu_s'] / 1e6:5.2f} M per CPU-s)  compile "
                   f"{row['compile_time_s']:5.1f} s  peak RSS {row['peak_rss_MB']:6.0f} MB  "

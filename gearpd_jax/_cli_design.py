@@ -39,6 +39,9 @@ def run_optimize(args) -> int:
     return 0
 
 
+_D = " (default: %(default)s)"
+
+
 def add_subparsers(subparsers) -> None:
     """Register ``optimize`` and ``sweep``."""
     from optimize._cli import add_arguments
@@ -52,17 +55,18 @@ def add_subparsers(subparsers) -> None:
                                description="Ensemble dissipation for every (rpm, diameter) case; "
                                            "each diameter's speeds run as one batch, rows appended "
                                            "as each batch finishes; reruns resume.")
-    sw.add_argument("--rpm", default="200:1200:200", help="speeds, start:stop:step or a,b,c")
-    sw.add_argument("--diameters-mm", default="1:9:1", help="diameters (mm), start:stop:step or a,b,c")
-    sw.add_argument("--load-class", type=int, default=4, help="load class 1–7")
-    sw.add_argument("--fill", type=float, default=0.6, help="filling rate ψ")
-    sw.add_argument("--restitution", type=float, default=0.7, help="restitution e")
-    sw.add_argument("--duration", type=float, default=0.01, help="measurement window, s")
-    sw.add_argument("--settle", type=float, default=0.005, help="settling time, s")
-    sw.add_argument("--seeds", type=int, default=2, help="ensemble size")
-    sw.add_argument("--holes", type=int, default=1, help="1 or the gear's 8 holes")
+    sw.add_argument("--rpm", default="200:1200:200", help="speeds (rpm), start:stop:step or a,b,c" + _D)
+    sw.add_argument("--diameters-mm", default="1:9:1", help="diameters (mm), start:stop:step or a,b,c" + _D)
+    sw.add_argument("--load-class", type=int, default=4, help="load class 1–7" + _D)
+    sw.add_argument("--fill", type=float, default=0.6, help="filling rate ψ" + _D)
+    sw.add_argument("--restitution", type=float, default=0.7, help="restitution e" + _D)
+    sw.add_argument("--duration", type=float, default=0.01, help="measurement window (s)" + _D)
+    sw.add_argument("--settle", type=float, default=0.005, help="settling time (s)" + _D)
+    sw.add_argument("--seeds", type=int, default=2, help="ensemble size" + _D)
+    sw.add_argument("--holes", type=int, default=1, help="1 or the gear's 8 holes" + _D)
     sw.add_argument("--excitation", default=None, help="gear (default), sine or none")
-    sw.add_argument("--hole-depth-mm", type=float, default=None, help="hole depth (default 30 mm)")
+    sw.add_argument("--hole-depth-mm", type=float, default=None,
+                    help="hole depth (mm; default: the paper's 30 mm)")
     sw.add_argument("--out", required=True, help="CSV file (appended; resumed if it exists)")
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
     sw.add_argument("--no-batch", action="store_true",

@@ -22,12 +22,13 @@ from jax import Array
 
 from . import _pairs
 from ._carrier import CarrierState, base_accel
-from ._cavity import N_WALLS, wall_geometry
-from ._contact import ContactGeometry, ContactProps
+from ._cavity import N_WALLS
+from ._forces import contacts
+from ._native_block import block_supported, native_block
 from ._frame import body_acceleration, euler_angular_acceleration
 from ._ledger import Ledger, trapezoid_work
 from ._model import Model
-from ._smooth import safe_div, safe_norm
+from ._smooth import safe_norm
 
 
 class Forces(eqx.Module):
@@ -83,102 +84,15 @@ class _Eval(eqx.Module):
     max_overlap_ratio: Array
 
 
-def _cross(a, b):
-    return jnp.cross(a, b)
-
-
 def evaluate(model: Model, pos, vel, angvel, t, pairs: _pairs.PairState, wall_xi, wall_touching,
              carrier_z, carrier_zdot) -> _Eval:
     """All forces at one instant (pure)."""
     n = model.n
     dtype = pos.dtype
-    r = model.radius
     m = model.mass
     inertia = model.inertia
-    law = model.law
-    beta = model.beta
-
-    # -- particle pairs ---------------------------------------------------------------------
-    i, j = pairs.idx[0], pairs.idx[1]
-    valid = j < n
-    ic = jnp.minimum(i, n - 1)
-    jc = jnp.minimum(j, n - 1)
-    # One packed gather per side (XLA:CPU pays per kernel, not per element).
-    packed = jnp.concatenate([pos, vel, angvel, r[:, None], m[:, None], inertia[:, None]], axis=1)
-    gi, gj = packed[ic], packed[jc]
-    dvec = gi[:, 0:3] - gj[:, 0:3]
-    dist = safe_norm(dvec)
-    nrm = dvec * safe_div(1.0, dist)[:, None]
-    ri, rj = gi[:, 9], gj[:, 9]
-    delta = jnp.where(valid, ri + rj - dist, -1.0)
-    # Lever arms to the contact point in the middle of the overlap: they add up to the centre
-    # distance, so contact torques conserve angular momentum exactly.
-    half = 0.5 * jnp.maximum(delta, 0.0)
-    li, lj = ri - half, rj - half
-    vi, vj, wi, wj = gi[:, 3:6], gj[:, 3:6], gi[:, 6:9], gj[:, 6:9]
-    v_rel = vi - vj + _cross(wi, -li[:, None] * nrm) - _cross(wj, lj[:, None] * nrm)
-    e_pp, g_pp, kt_pp = model.pp_moduli()
-    mi, mj = gi[:, 10], gj[:, 10]
-    ii, ij = gi[:, 11], gj[:, 11]
-    props = ContactProps(
-        r_eff=ri * rj / (ri + rj), m_eff=mi * mj / (mi + mj), e_star=e_pp, g_star=g_pp,
-        kt_ratio=kt_pp, beta=beta, mu=model.friction, mu_roll=model.rolling_friction,
-        i_eff=ii * ij / (ii + ij),
-    )
-    out = law(ContactGeometry(delta, nrm, v_rel, wi - wj), props, pairs.xi, model.dt)
-    n_x_ft = _cross(nrm, out.f_t)
-    seg = n + 1
-    # One packed scatter per side: [f_el, f_nd, f_t, tq_t, tq_roll] on i, and on j.
-    on_i = jnp.concatenate([out.f_el, out.f_nd, out.f_t, -li[:, None] * n_x_ft, out.tq_roll], axis=1)
-    on_j = jnp.concatenate([-out.f_el, -out.f_nd, -out.f_t, -lj[:, None] * n_x_ft, -out.tq_roll], axis=1)
-    occ = model.occupancy
-    if occ is not None:  # design relaxation (see Model.occupancy): force on i scaled by w_j
-        w_i, w_j = occ[ic], occ[jc]
-        on_i, on_j = on_i * w_j[:, None], on_j * w_i[:, None]
-    summed = jax.ops.segment_sum(on_i, i, seg)[:n] + jax.ops.segment_sum(on_j, j, seg)[:n]
-    f_el, f_nd, f_t, tq_t, tq_roll = (summed[:, 3 * k:3 * k + 3] for k in range(5))
-    pair_touching = out.touching & valid
-    if occ is None:
-        new_pp = jnp.sum(pair_touching & ~pairs.touching)
-        u_n = jnp.sum(out.u_n)
-        u_t = jnp.sum(out.u_t)
-        max_ov = jnp.max(out.overlap_ratio, initial=0.0)
-    else:
-        w_ij = w_i * w_j
-        new_pp = jnp.sum(pair_touching & ~pairs.touching & (w_ij > 0))
-        u_n = jnp.sum(w_ij * out.u_n)
-        u_t = jnp.sum(w_ij * out.u_t)
-        max_ov = jnp.max(jnp.where(w_ij > 0, out.overlap_ratio, 0.0), initial=0.0)
-
-    # -- walls: the same kernel, R* = R_i, m* = m_i -----------------------------------------
-    wd, wn = wall_geometry(model.cavity, pos, r)
-    rw = jnp.broadcast_to(r[:, None], wd.shape)
-    lw = rw - 0.5 * jnp.maximum(wd, 0.0)
-    vw = vel[:, None, :] + _cross(angvel[:, None, :], -lw[..., None] * wn)
-    ww = jnp.broadcast_to(angvel[:, None, :], wn.shape)
-    e_pw, g_pw, kt_pw = model.pw_moduli()
-    wprops = ContactProps(
-        r_eff=rw, m_eff=jnp.broadcast_to(m[:, None], wd.shape), e_star=e_pw, g_star=g_pw,
-        kt_ratio=kt_pw, beta=beta, mu=model.friction, mu_roll=model.rolling_friction,
-        i_eff=jnp.broadcast_to(inertia[:, None], wd.shape),
-    )
-    wout = law(ContactGeometry(wd, wn, vw, ww), wprops, wall_xi, model.dt)
-    f_el = f_el + jnp.sum(wout.f_el, axis=1)
-    f_nd = f_nd + jnp.sum(wout.f_nd, axis=1)
-    f_t = f_t + jnp.sum(wout.f_t, axis=1)
-    tq_t = tq_t + jnp.sum(-lw[..., None] * _cross(wn, wout.f_t), axis=1)
-    tq_roll = tq_roll + jnp.sum(wout.tq_roll, axis=1)
-    if occ is None:
-        new_pw = jnp.sum(wout.touching & ~wall_touching)
-        u_n = u_n + jnp.sum(wout.u_n)
-        u_t = u_t + jnp.sum(wout.u_t)
-        max_ov = jnp.maximum(max_ov, jnp.max(wout.overlap_ratio, initial=0.0))
-    else:
-        w_w = occ[:, None]
-        new_pw = jnp.sum(wout.touching & ~wall_touching & (w_w > 0))
-        u_n = u_n + jnp.sum(w_w * wout.u_n)
-        u_t = u_t + jnp.sum(w_w * wout.u_t)
-        max_ov = jnp.maximum(max_ov, jnp.max(jnp.where(w_w > 0, wout.overlap_ratio, 0.0), initial=0.0))
+    c_ = contacts(model, pos, vel, angvel, pairs.idx, pairs.xi, pairs.touching, wall_xi,
+                  wall_touching)
 
     # -- frame and carrier ------------------------------------------------------------------
     kin = model.excitation.kinematics(t)
@@ -186,8 +100,7 @@ def evaluate(model: Model, pos, vel, angvel, t, pairs: _pairs.PairState, wall_xi
     if model.carrier is not None:
         c = model.carrier
         # Force of the particles on the walls along y (reaction of the wall contacts).
-        f_wall_y = wout.f_el[..., 1] + wout.f_nd[..., 1] + wout.f_t[..., 1]
-        f_p = -jnp.sum(f_wall_y if occ is None else occ[:, None] * f_wall_y)
+        f_p = c_.wall_force_y
         a_c = (f_p - c.stiffness * carrier_z - c.damping * carrier_zdot) / c.mass
         # Particles feel the carrier's motion relative to the rotating, shaken frame.
         hole_accel = hole_accel.at[1].add(a_c - base_accel(kin, model.cavity.pitch_radius))
@@ -198,9 +111,9 @@ def evaluate(model: Model, pos, vel, angvel, t, pairs: _pairs.PairState, wall_xi
     f_body = m[:, None] * a_body
     tq_body = inertia[:, None] * euler_angular_acceleration(model.frame, kin, n, dtype)
 
-    forces = Forces(f_el, f_nd, f_t, f_body, tq_t, tq_roll, tq_body)
-    return _Eval(forces, out.xi, pair_touching, wout.xi, wout.touching, u_n, u_t, a_c,
-                 new_pp, new_pw, max_ov)
+    forces = Forces(c_.f_el, c_.f_nd, c_.f_t, f_body, c_.tq_t, c_.tq_roll, tq_body)
+    return _Eval(forces, c_.pair_xi, c_.pair_touching, c_.wall_xi, c_.wall_touching, c_.u_n,
+                 c_.u_t, a_c, c_.new_pp, c_.new_pw, c_.max_overlap_ratio)
 
 
 
@@ -271,7 +184,10 @@ def shifted(model: Model, pos):
 
 def rebuild_pairs(model: Model, s: State) -> State:
     """Forced pair-list rebuild inside jit; raises the sticky overflow / skin flags."""
-    pairs, overflow, violated = _pairs.rebuild(s.pairs, shifted(model, s.pos), model.skin)
+    if block_supported(model):
+        pairs, overflow, violated = _pairs.rebuild_native(s.pairs, s.pos, model.skin, model.cutoff)
+    else:
+        pairs, overflow, violated = _pairs.rebuild(s.pairs, shifted(model, s.pos), model.skin)
     led = eqx.tree_at(lambda l: (l.overflow, l.skin_violation), s.ledger,
                       (s.ledger.overflow | overflow, s.ledger.skin_violation | violated))
     return eqx.tree_at(lambda st: (st.pairs, st.ledger), s, (pairs, led))
@@ -323,9 +239,14 @@ def record(model: Model, s: State) -> Record:
 def run_blocks(model: Model, s: State, n_blocks: int, checkpoint: bool = True):
     """``n_blocks`` blocks of ``model.rebuild_every`` steps; returns (state, per-block records)."""
 
+    native = block_supported(model)
+
     def block(st, _):
         st = rebuild_pairs(model, st)
-        st = jax.lax.fori_loop(0, model.rebuild_every, lambda k, x: step(model, x), st)
+        if native:
+            st = native_block(model, st)
+        else:
+            st = jax.lax.fori_loop(0, model.rebuild_every, lambda k, x: step(model, x), st)
         return st, record(model, st)
 
     if checkpoint:

@@ -52,6 +52,11 @@ class Model(eqx.Module):
         r_max: largest radius the pair list is built for, m (static).
         box: extent of the pair-list box, m (static); the hole's centre sits at ``box / 2``.
         capacity_multiplier: jax-md pair capacity head-room.
+        kernel: contact-force kernel, ``"auto"`` (default: the native C++ kernel on the CPU
+            backend when it builds, else pure JAX; the environment variable ``GEARPD_KERNEL``
+            overrides ``"auto"``), ``"native"`` or ``"jax"`` (static; see
+            :mod:`gearpd_jax._native`). Both give the same numbers; gradients always come from
+            the JAX kernel.
     """
 
     radius: Array
@@ -73,6 +78,7 @@ class Model(eqx.Module):
     r_max: float = eqx.field(static=True, default=1.5e-3)
     box: tuple = eqx.field(static=True, default=(0.02, 0.02, 0.04))
     capacity_multiplier: float = eqx.field(static=True, default=1.25)
+    kernel: str = eqx.field(static=True, default="auto")
 
     @property
     def n(self) -> int:

@@ -14,6 +14,12 @@ No silent loss:
   and the driver re-runs the chunk with a shorter cadence.
 
 jax-md is imported lazily (it takes seconds), only when a pair list is built.
+
+With the native kernel (:mod:`gearpd_jax._native`) rollouts rebuild with :func:`rebuild_native`
+instead: the same list (every pair closer than the cutoff, same order, same capacity, same
+overflow and skin flags) from a C++ cell list, ~50–100× cheaper than jax-md's ``update`` plus the
+sort on XLA:CPU (measured at N = 3 037: 13.6 ms + 5.3 ms per rebuild). jax-md still sizes every
+list (``allocate``) and serves the pure-JAX path.
 """
 
 from __future__ import annotations
@@ -125,3 +131,26 @@ def rebuild(ps: PairState, shifted_pos, skin) -> tuple[PairState, Array, Array]:
     violated = jnp.max(ps.path, initial=0.0) > 0.5 * skin
     new = PairState(idx, key, xi, touching, nbrs, jnp.zeros_like(ps.path))
     return new, nbrs.did_buffer_overflow.astype(bool), violated
+
+
+def rebuild_native(ps: PairState, pos, skin, cutoff) -> tuple[PairState, Array, Array]:
+    """:func:`rebuild` by the native cell list (CPU). Positions in any frame (only distances
+    count). The jax-md state ``nbrs`` is left as it is (it is only read by :func:`rebuild`)."""
+    n = pos.shape[0]
+    p = ps.key.shape[0]
+    pos = jax.lax.stop_gradient(pos)
+    sd = jax.ShapeDtypeStruct
+    name = {"float64": "gearpd_rebuild_f64", "float32": "gearpd_rebuild_f32"}[pos.dtype.name]
+    call = jax.ffi.ffi_call(name, (sd((2, p), jnp.int32), sd((p,), jnp.int32),
+                                   sd((p,), jnp.int32), sd((), bool)),
+                            vmap_method="broadcast_all")
+    idx, key, src, overflow = call(pos, ps.key.astype(jnp.int32),
+                                   jnp.asarray(cutoff, pos.dtype))
+    found = src >= 0
+    srcc = jnp.maximum(src, 0)
+    xi = jnp.where(found[:, None], ps.xi[srcc], 0.0)
+    touching = jnp.where(found, ps.touching[srcc], False)
+    violated = jnp.max(ps.path, initial=0.0) > 0.5 * skin
+    new = PairState(idx.astype(ps.idx.dtype), key.astype(ps.key.dtype), xi, touching, ps.nbrs,
+                    jnp.zeros_like(ps.path))
+    return new, overflow, violated

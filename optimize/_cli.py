@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 
@@ -23,8 +24,22 @@ def parse_range(text: str, name: str) -> list[float]:
         if not vals:
             raise ValueError
         return vals
-    except ValueError:
+    except (ValueError, OverflowError):
         raise ValueError(f"{name}: expected 'start:stop:step' or a comma list, got {text!r}") from None
+
+
+def parse_grid(text: str, option: str, variable: str, unit: str = "") -> list[float]:
+    """:func:`parse_range` within the design bounds of ``variable``; ``ValueError`` naming
+    ``option``."""
+    from gearpd_jax._design import BOUNDS
+
+    vals = parse_range(text, option)
+    lo, hi = BOUNDS[variable]
+    for v in vals:
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise ValueError(f"{option}: {v!r} is outside the {variable} bounds [{lo}, {hi}]{unit} "
+                             f"(in {text!r})")
+    return vals
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -33,7 +48,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vary", default="diameter",
                    help="comma list of design variables to optimise: diameter,fill,restitution[,friction]")
     p.add_argument("--compare-bruteforce", action="store_true",
-                   help="also sweep the diameter grid (--grid-mm) and report its optimum")
+                   help="also evaluate the brute-force grid (--grid-mm × --grid-fill × "
+                        "--grid-restitution) on the same model and ensemble and report its optimum "
+                        "and the search/grid comparison")
     p.add_argument("--json", action="store_true", help="only the result object on stdout")
     p.add_argument("--out", default=None, help="directory for result.json and iterates.jsonl")
     p.add_argument("--diameter-mm", type=float, default=5.0, help="start diameter (mm)")
@@ -50,7 +67,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, default=0.01, help="measurement window, s")
     p.add_argument("--excitation", default=None, help="gear (default), sine or none")
     p.add_argument("--hole-depth-mm", type=float, default=None, help="hole depth (default 30 mm)")
-    p.add_argument("--grid-mm", default="1:9:1", help="brute-force diameters, start:stop:step")
+    p.add_argument("--grid-mm", default="1:9:1",
+                   help="brute-force diameters in mm, start:stop:step (inclusive) or a comma list, "
+                        "within 1–9 mm (default 1:9:1)")
+    p.add_argument("--grid-fill", default=None,
+                   help="brute-force filling rates (fraction), start:stop:step or a comma list, "
+                        "within 0.2–0.95 (default: none, --fill fixed)")
+    p.add_argument("--grid-restitution", default=None,
+                   help="brute-force restitution coefficients, start:stop:step or a comma list, "
+                        "within 0.3–0.95 (default: none, --restitution fixed)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
@@ -96,7 +121,11 @@ def run(args) -> dict:
     except ValueError as e:
         raise ValueError(f"--{str(e).split(':')[0].replace('diameter', 'diameter-mm')}:"
                          f"{str(e).split(':', 1)[1]}") from None
-    grid = parse_range(args.grid_mm, "--grid-mm")
+    grid = parse_grid(args.grid_mm, "--grid-mm", "diameter", " mm")
+    grid_fill = (None if getattr(args, "grid_fill", None) is None
+                 else parse_grid(args.grid_fill, "--grid-fill", "fill"))
+    grid_rest = (None if getattr(args, "grid_restitution", None) is None
+                 else parse_grid(args.grid_restitution, "--grid-restitution", "restitution"))
     spec = spec_from_args(args)
     start = {"diameter": args.diameter_mm, "fill": args.fill, "restitution": args.restitution}
     if args.friction is not None:
@@ -123,7 +152,14 @@ def run(args) -> dict:
     if args.friction is not None:
         out["optimum"]["friction"] = res.design.get("friction", args.friction)
     if args.compare_bruteforce:
-        out["bruteforce"] = bruteforce(spec, start, grid, progress=not args.no_progress)
+        bf = bruteforce(spec, start, grid, grid_fill, progress=not args.no_progress,
+                        restitutions=grid_rest)
+        out["bruteforce"] = bf
+        best = bf["optimum_dissipated_per_cycle_J"]
+        out["comparison"] = {
+            "search_over_grid_best": res.value / best if best > 0 else None,
+            "cost_ratio": res.cost / bf["cost_simulation_equivalents"],
+        }
     if args.out:
         with open(os.path.join(args.out, "result.json"), "w") as fh:
             json.dump(out, fh, indent=2)
@@ -142,8 +178,20 @@ def print_result(out: dict, as_json: bool) -> None:
           f"{out['iterations']} iterations")
     if "bruteforce" in out:
         b = out["bruteforce"]
-        print(f"brute force: optimum d = {b['optimum_diameter_mm']} mm, "
-              f"cost {b['cost_simulation_equivalents']:.0f} simulation-equivalents")
+        if "optimum" in b:
+            g = b["optimum"]
+            print(f"brute force: optimum d = {g['diameter_mm']} mm, fill = {g['fill']}, "
+                  f"e = {g['restitution']}: {g['dissipated_per_cycle_J']:.4g} J per mesh cycle, "
+                  f"{len(b['grid'])} points, cost {b['cost_simulation_equivalents']:.0f} "
+                  f"simulation-equivalents")
+        else:
+            print(f"brute force: optimum d = {b['optimum_diameter_mm']} mm, "
+                  f"cost {b['cost_simulation_equivalents']:.0f} simulation-equivalents")
+    if "comparison" in out:
+        c = out["comparison"]
+        ratio = c["search_over_grid_best"]
+        print(f"search / grid best: {'n/a' if ratio is None else f'{ratio:.3f}'}, "
+              f"cost ratio {c['cost_ratio']:.2f}")
 
 
 def main(argv=None, prog="optimize") -> int:

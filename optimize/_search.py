@@ -161,37 +161,61 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
                         any_converged, log, spread)
 
 
-def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=True) -> dict:
-    """Ensemble objective on a grid of diameters (and fills); one simulation-equivalent per
-    point. Returns ``optimum_diameter_mm`` (and ``optimum_fill``), ``cost_simulation_equivalents``
-    and ``curve`` (rows with diameter_mm, fill, dissipated_per_cycle_J, stderr_per_cycle_J,
-    n_particles)."""
+def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=True, *,
+               restitutions=None) -> dict:
+    """Ensemble objective on the Cartesian grid diameters × fills × restitutions, each point
+    evaluated like the search's (:func:`evaluate_design` with the same ``spec``: seeds, settle,
+    duration; friction ``base.get("friction")``); one simulation-equivalent per point.
+
+    ``fills`` / ``restitutions``: ``None`` keeps ``base["fill"]`` / ``base["restitution"]``
+    fixed (then only the diameter is swept, the 1-D form). Always returns
+    ``optimum_diameter_mm``, ``optimum_fill``, ``optimum_dissipated_per_cycle_J``,
+    ``cost_simulation_equivalents`` (the number of points, infeasible ones included) and
+    ``curve`` (rows with diameter_mm, fill, dissipated_per_cycle_J, stderr_per_cycle_J,
+    n_particles, status). With a fill or restitution grid also ``optimum`` (diameter_mm, fill,
+    restitution, dissipated_per_cycle_J, stderr_per_cycle_J of the best point) and ``grid`` (every
+    point, rows as in ``curve`` plus restitution); ``curve`` is then the diameter slice of
+    ``grid`` through the best point's fill and restitution."""
+    multi = fills is not None or restitutions is not None
     fills = [base["fill"]] if fills is None else list(fills)
-    pts = [(float(d), float(f)) for f in fills for d in diameters_mm]
+    restitutions = [base["restitution"]] if restitutions is None else list(restitutions)
+    pts = [(float(d), float(f), float(e)) for e in restitutions for f in fills for d in diameters_mm]
     bar = None
     if progress:
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(pts), desc="bruteforce", unit="case", file=sys.stderr, leave=False)
-    curve = []
-    for d, f in pts:
+    rows = []
+    for d, f, e in pts:
+        row = {"diameter_mm": d, "fill": f}
+        if multi:
+            row["restitution"] = e
         try:
-            ev = evaluate_design(spec, d, f, base["restitution"], base.get("friction"))
-        except ValueError as e:  # the packing generator cannot place the particles
-            curve.append({"diameter_mm": d, "fill": f, "dissipated_per_cycle_J": None,
-                          "stderr_per_cycle_J": None, "n_particles": None, "status": str(e)})
+            ev = evaluate_design(spec, d, f, e, base.get("friction"))
+        except ValueError as err:  # the packing generator cannot place the particles
+            row.update({"dissipated_per_cycle_J": None, "stderr_per_cycle_J": None,
+                        "n_particles": None, "status": str(err)})
         else:
-            curve.append({"diameter_mm": d, "fill": f, "dissipated_per_cycle_J": ev.dissipated_per_cycle_J,
-                          "stderr_per_cycle_J": ev.stderr_per_cycle_J, "n_particles": ev.n_particles,
-                          "status": "capped" if getattr(ev, "capped", False) else "ok"})
+            row.update({"dissipated_per_cycle_J": ev.dissipated_per_cycle_J,
+                        "stderr_per_cycle_J": ev.stderr_per_cycle_J, "n_particles": ev.n_particles,
+                        "status": "capped" if getattr(ev, "capped", False) else "ok"})
+        rows.append(row)
         if bar is not None:
             bar.update(1)
+            bar.set_postfix(d=f"{d:.2f}", fill=f"{f:.2f}", e=f"{e:.2f}")
     if bar is not None:
         bar.close()
-    feasible = [r for r in curve if r["dissipated_per_cycle_J"] is not None]
+    feasible = [r for r in rows if r["dissipated_per_cycle_J"] is not None]
     if not feasible:
         raise ValueError("grid: no feasible case in the brute-force grid")
     top = max(feasible, key=lambda r: r["dissipated_per_cycle_J"])
-    return {"optimum_diameter_mm": top["diameter_mm"], "optimum_fill": top["fill"],
-            "optimum_dissipated_per_cycle_J": top["dissipated_per_cycle_J"],
-            "cost_simulation_equivalents": float(len(pts)), "curve": curve}
+    out = {"optimum_diameter_mm": top["diameter_mm"], "optimum_fill": top["fill"],
+           "optimum_dissipated_per_cycle_J": top["dissipated_per_cycle_J"],
+           "cost_simulation_equivalents": float(len(pts)), "curve": rows}
+    if multi:
+        out["curve"] = [r for r in rows
+                        if r["fill"] == top["fill"] and r["restitution"] == top["restitution"]]
+        out["optimum"] = {k: top[k] for k in ("diameter_mm", "fill", "restitution",
+                                              "dissipated_per_cycle_J", "stderr_per_cycle_J")}
+        out["grid"] = rows
+    return out

@@ -109,3 +109,55 @@ def test_bad_input_names_the_argument(tmp_path):
         args.func(args)
     assert optimize_main(["--vary", "colour", "--no-progress"]) == 2
     assert optimize_main(["--diameter-mm", "12", "--no-progress"]) == 2
+
+
+def _fake_eval_3d(spec, d, f, e, mu=None, prep=None):
+    v = _f(d, f) * (1.0 + e)
+    return Evaluation((d, f, e), v, 1e-7, v * 5, [v * 5], 10.0, 11)
+
+
+def test_bruteforce_3d_grid_optimum_and_comparison(monkeypatch, tmp_path, capsys):
+    import argparse
+
+    from optimize._cli import add_arguments, run
+
+    monkeypatch.setattr(search_mod, "estimate_gradient", _fake_estimate)
+    monkeypatch.setattr(search_mod, "evaluate_design", _fake_eval_3d)
+    base = ["--excitation", "sine", "--seeds", "2", "--no-progress", "--compare-bruteforce",
+            "--vary", "diameter,fill", "--steps", "3", "--grid-mm", "3:5:2"]
+    argv = base + ["--grid-fill", "0.5:0.6:0.1", "--grid-restitution", "0.7", "--json",
+                   "--out", str(tmp_path)]
+    assert optimize_main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert json.loads((tmp_path / "result.json").read_text()) == out
+    bf = out["bruteforce"]
+    assert len(bf["grid"]) == 4 and bf["cost_simulation_equivalents"] == 4.0
+    assert {(r["diameter_mm"], r["fill"], r["restitution"]) for r in bf["grid"]} == {
+        (d, f, 0.7) for d in (3.0, 5.0) for f in (0.5, 0.6)}
+    top = max(bf["grid"], key=lambda r: r["dissipated_per_cycle_J"])
+    assert bf["optimum"] == {k: top[k] for k in ("diameter_mm", "fill", "restitution",
+                                                 "dissipated_per_cycle_J", "stderr_per_cycle_J")}
+    values = [r["dissipated_per_cycle_J"] for r in bf["grid"]]
+    assert bf["optimum"]["dissipated_per_cycle_J"] == max(values) and len(set(values)) == 4
+    assert bf["optimum_diameter_mm"] == top["diameter_mm"] and bf["optimum_fill"] == top["fill"]
+    assert len(bf["curve"]) == 2 and {r["fill"] for r in bf["curve"]} == {top["fill"]}
+    c = out["comparison"]
+    assert c["search_over_grid_best"] == pytest.approx(
+        out["optimum"]["dissipated_per_cycle_J"] / bf["optimum"]["dissipated_per_cycle_J"])
+    assert c["cost_ratio"] == pytest.approx(out["cost_simulation_equivalents"] / 4.0)
+    # Without a fill / restitution grid the 1-D output keeps its keys.
+    bf1 = search_mod.bruteforce(DesignSpec(excitation="sine"), {"fill": 0.6, "restitution": 0.7},
+                                [3, 5], progress=False)
+    assert set(bf1) == {"optimum_diameter_mm", "optimum_fill", "optimum_dissipated_per_cycle_J",
+                        "cost_simulation_equivalents", "curve"}
+    assert set(bf1["curve"][0]) == {"diameter_mm", "fill", "dissipated_per_cycle_J",
+                                    "stderr_per_cycle_J", "n_particles", "status"}
+    # Bad grids name their option (checked before the search runs).
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    for opt, bad in (("--grid-fill", "0.1:0.5:0.2"), ("--grid-restitution", "0.9:0.4:0.1"),
+                     ("--grid-mm", "0.5:9:1")):
+        with pytest.raises(ValueError, match=f"^{opt}:"):
+            run(p.parse_args(base + [opt, bad]))
+    assert optimize_main(base + ["--grid-fill", "0.1:0.5:0.2"]) == 2
+    assert "--grid-fill" in capsys.readouterr().err

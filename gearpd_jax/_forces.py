@@ -1,0 +1,242 @@
+"""All contact forces of one instant: particle pairs and the hole's walls.
+
+Two implementations with one result (:class:`Contacts`):
+
+* :func:`contacts_reference` — pure JAX: gathers over the pair list, the vectorised law of
+  :mod:`gearpd_jax._contact`, scatters back. It is the specification and the differentiable
+  path.
+* the native kernel (:mod:`gearpd_jax._native`, CPU) — one C++ loop over the contacts, called as
+  an XLA FFI custom call. It is wrapped in ``jax.custom_jvp`` whose tangent rule differentiates
+  the reference, so ``jvp``, ``grad``, ``vmap`` and ``jax.checkpoint`` work exactly as before:
+  the forward pass is the kernel's, the tangents (and hence reverse-mode cotangents) are the
+  reference's. Under differentiation the reference's primal is evaluated as well, so gradients do
+  not get faster; plain rollouts do.
+
+:func:`contacts` picks one by ``Model.kernel`` (see :func:`gearpd_jax._native.resolve`).
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax import Array
+
+from . import _native
+from ._cavity import wall_geometry
+from ._contact import ContactGeometry, ContactProps, HertzMindlin, LinearSpringDashpot
+from ._smooth import safe_div, safe_norm
+
+
+class Contacts(NamedTuple):
+    """Per-particle sums (N, 3): elastic, normal-damping and tangential forces (N), tangential
+    and rolling torques (N·m); new pair and wall histories (m) and touching flags; stored
+    normal/tangential energies (J), the largest δ/R* of a live contact, the force of the particles
+    on the walls along y (N), and the numbers of new pair and wall contacts."""
+
+    f_el: Array
+    f_nd: Array
+    f_t: Array
+    tq_t: Array
+    tq_roll: Array
+    pair_xi: Array
+    pair_touching: Array
+    wall_xi: Array
+    wall_touching: Array
+    u_n: Array
+    u_t: Array
+    max_overlap_ratio: Array
+    wall_force_y: Array
+    new_pp: Array
+    new_pw: Array
+
+
+# Layout of the native kernel's parameter vector (enum in contacts.cc).
+PARAMS = ("e_pp", "g_pp", "kt_pp", "e_pw", "g_pw", "kt_pw", "beta", "mu", "mu_roll", "dt",
+          "cavity_radius", "cavity_depth")
+
+
+def _cross(a, b):
+    return jnp.cross(a, b)
+
+
+def contacts_reference(law, cavity, par: dict, pos, vel, angvel, r, m, inertia, occ, idx, xi,
+                       touching, wall_xi, wall_touching) -> Contacts:
+    """Pure-JAX contact forces (the specification). ``occ`` (N,) slot weights or None."""
+    n = pos.shape[0]
+    i, j = idx[0], idx[1]
+    valid = j < n
+    ic = jnp.minimum(i, n - 1)
+    jc = jnp.minimum(j, n - 1)
+    # One packed gather per side.
+    packed = jnp.concatenate([pos, vel, angvel, r[:, None], m[:, None], inertia[:, None]], axis=1)
+    gi, gj = packed[ic], packed[jc]
+    dvec = gi[:, 0:3] - gj[:, 0:3]
+    dist = safe_norm(dvec)
+    nrm = dvec * safe_div(1.0, dist)[:, None]
+    ri, rj = gi[:, 9], gj[:, 9]
+    delta = jnp.where(valid, ri + rj - dist, -1.0)
+    # Lever arms to the contact point in the middle of the overlap: they add up to the centre
+    # distance, so contact torques conserve angular momentum exactly.
+    half = 0.5 * jnp.maximum(delta, 0.0)
+    li, lj = ri - half, rj - half
+    vi, vj, wi, wj = gi[:, 3:6], gj[:, 3:6], gi[:, 6:9], gj[:, 6:9]
+    v_rel = vi - vj + _cross(wi, -li[:, None] * nrm) - _cross(wj, lj[:, None] * nrm)
+    mi, mj = gi[:, 10], gj[:, 10]
+    ii, ij = gi[:, 11], gj[:, 11]
+    props = ContactProps(
+        r_eff=ri * rj / (ri + rj), m_eff=mi * mj / (mi + mj), e_star=par["e_pp"],
+        g_star=par["g_pp"], kt_ratio=par["kt_pp"], beta=par["beta"], mu=par["mu"],
+        mu_roll=par["mu_roll"], i_eff=ii * ij / (ii + ij),
+    )
+    out = law(ContactGeometry(delta, nrm, v_rel, wi - wj), props, xi, par["dt"])
+    n_x_ft = _cross(nrm, out.f_t)
+    seg = n + 1
+    # One packed scatter per side: [f_el, f_nd, f_t, tq_t, tq_roll] on i, and on j.
+    on_i = jnp.concatenate([out.f_el, out.f_nd, out.f_t, -li[:, None] * n_x_ft, out.tq_roll], axis=1)
+    on_j = jnp.concatenate([-out.f_el, -out.f_nd, -out.f_t, -lj[:, None] * n_x_ft, -out.tq_roll], axis=1)
+    if occ is not None:  # design relaxation (see Model.occupancy): force on i scaled by w_j
+        w_i, w_j = occ[ic], occ[jc]
+        on_i, on_j = on_i * w_j[:, None], on_j * w_i[:, None]
+    summed = jax.ops.segment_sum(on_i, i, seg)[:n] + jax.ops.segment_sum(on_j, j, seg)[:n]
+    f_el, f_nd, f_t, tq_t, tq_roll = (summed[:, 3 * k:3 * k + 3] for k in range(5))
+    pair_touching = out.touching & valid
+    if occ is None:
+        new_pp = jnp.sum(pair_touching & ~touching)
+        u_n = jnp.sum(out.u_n)
+        u_t = jnp.sum(out.u_t)
+        max_ov = jnp.max(out.overlap_ratio, initial=0.0)
+    else:
+        w_ij = w_i * w_j
+        new_pp = jnp.sum(pair_touching & ~touching & (w_ij > 0))
+        u_n = jnp.sum(w_ij * out.u_n)
+        u_t = jnp.sum(w_ij * out.u_t)
+        max_ov = jnp.max(jnp.where(w_ij > 0, out.overlap_ratio, 0.0), initial=0.0)
+
+    # -- walls: the same kernel, R* = R_i, m* = m_i -----------------------------------------
+    wd, wn = wall_geometry(cavity, pos, r)
+    rw = jnp.broadcast_to(r[:, None], wd.shape)
+    lw = rw - 0.5 * jnp.maximum(wd, 0.0)
+    vw = vel[:, None, :] + _cross(angvel[:, None, :], -lw[..., None] * wn)
+    ww = jnp.broadcast_to(angvel[:, None, :], wn.shape)
+    wprops = ContactProps(
+        r_eff=rw, m_eff=jnp.broadcast_to(m[:, None], wd.shape), e_star=par["e_pw"],
+        g_star=par["g_pw"], kt_ratio=par["kt_pw"], beta=par["beta"], mu=par["mu"],
+        mu_roll=par["mu_roll"], i_eff=jnp.broadcast_to(inertia[:, None], wd.shape),
+    )
+    wout = law(ContactGeometry(wd, wn, vw, ww), wprops, wall_xi, par["dt"])
+    f_el = f_el + jnp.sum(wout.f_el, axis=1)
+    f_nd = f_nd + jnp.sum(wout.f_nd, axis=1)
+    f_t = f_t + jnp.sum(wout.f_t, axis=1)
+    tq_t = tq_t + jnp.sum(-lw[..., None] * _cross(wn, wout.f_t), axis=1)
+    tq_roll = tq_roll + jnp.sum(wout.tq_roll, axis=1)
+    f_wall_y = wout.f_el[..., 1] + wout.f_nd[..., 1] + wout.f_t[..., 1]
+    if occ is None:
+        new_pw = jnp.sum(wout.touching & ~wall_touching)
+        u_n = u_n + jnp.sum(wout.u_n)
+        u_t = u_t + jnp.sum(wout.u_t)
+        max_ov = jnp.maximum(max_ov, jnp.max(wout.overlap_ratio, initial=0.0))
+        f_p = -jnp.sum(f_wall_y)
+    else:
+        w_w = occ[:, None]
+        new_pw = jnp.sum(wout.touching & ~wall_touching & (w_w > 0))
+        u_n = u_n + jnp.sum(w_w * wout.u_n)
+        u_t = u_t + jnp.sum(w_w * wout.u_t)
+        max_ov = jnp.maximum(max_ov, jnp.max(jnp.where(w_w > 0, wout.overlap_ratio, 0.0), initial=0.0))
+        f_p = -jnp.sum(occ[:, None] * f_wall_y)
+    return Contacts(f_el, f_nd, f_t, tq_t, tq_roll, out.xi, pair_touching, wout.xi,
+                    wout.touching, u_n, u_t, max_ov, f_p, new_pp.astype(jnp.int32),
+                    new_pw.astype(jnp.int32))
+
+
+# -- native kernel ---------------------------------------------------------------------------
+
+_LAW_IDS = {HertzMindlin: 0, LinearSpringDashpot: 1}
+
+
+def native_supports(model) -> bool:
+    """Whether the native kernel implements this model's law and parameter shapes."""
+    if type(model.law) not in _LAW_IDS:
+        return False
+    return all(jnp.ndim(v) == 0 for v in _param_values(model).values())
+
+
+def _param_values(model) -> dict:
+    e_pp, g_pp, kt_pp = model.pp_moduli()
+    e_pw, g_pw, kt_pw = model.pw_moduli()
+    c = model.cavity
+    return dict(e_pp=e_pp, g_pp=g_pp, kt_pp=kt_pp, e_pw=e_pw, g_pw=g_pw, kt_pw=kt_pw,
+                beta=model.beta, mu=model.friction, mu_roll=model.rolling_friction, dt=model.dt,
+                cavity_radius=c.radius, cavity_depth=c.depth)
+
+
+def _ffi(law, dtype, arrays):
+    pos, xi = arrays[0], arrays[8]
+    n, p = pos.shape[0], xi.shape[0]
+    sd = jax.ShapeDtypeStruct
+    res = (sd((n, 15), dtype), sd((p, 3), dtype), sd((p,), bool), sd((n, 3, 3), dtype),
+           sd((n, 3), bool), sd((4,), dtype), sd((2,), jnp.int32))
+    call = jax.ffi.ffi_call(_native.TARGETS[jnp.dtype(dtype).name], res,
+                            vmap_method="broadcast_all")
+    return call(*arrays, law=np.int32(_LAW_IDS[type(law)]), rolling=np.int32(bool(law.rolling)),
+                eps_overlap=np.float64(law.overlap_smoothing),
+                eps_friction=np.float64(law.friction_smoothing))
+
+
+def _unpack_native(outs) -> Contacts:
+    forces, xi, touch, wxi, wtouch, fsum, isum = outs
+    f_el, f_nd, f_t, tq_t, tq_roll = (forces[:, 3 * k:3 * k + 3] for k in range(5))
+    return Contacts(f_el, f_nd, f_t, tq_t, tq_roll, xi, touch, wxi, wtouch, fsum[0], fsum[1],
+                    fsum[2], fsum[3], isum[0], isum[1])
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0, 1))
+def _native_contacts(law, has_occ, pos, vel, angvel, r, m, inertia, occ, idx, xi, touching,
+                     wall_xi, wall_touching, par):
+    arrays = (pos, vel, angvel, r, m, inertia, occ, idx, xi, touching, wall_xi, wall_touching, par)
+    return _unpack_native(_ffi(law, pos.dtype, arrays))
+
+
+class _Walls(NamedTuple):  # what wall_geometry reads of a Cavity
+    radius: Array
+    depth: Array
+
+
+def _reference_flat(law, has_occ, pos, vel, angvel, r, m, inertia, occ, idx, xi, touching,
+                    wall_xi, wall_touching, par):
+    pd = {k: par[q] for q, k in enumerate(PARAMS)}
+    cav = _Walls(pd["cavity_radius"], pd["cavity_depth"])
+    return contacts_reference(law, cav, pd, pos, vel, angvel, r, m, inertia,
+                              occ if has_occ else None, idx, xi, touching, wall_xi, wall_touching)
+
+
+@_native_contacts.defjvp
+def _native_contacts_jvp(law, has_occ, primals, tangents):
+    out = _native_contacts(law, has_occ, *primals)
+    _, tan = jax.jvp(functools.partial(_reference_flat, law, has_occ), primals, tangents)
+    return out, tan
+
+
+def contacts(model, pos, vel, angvel, idx, xi, touching, wall_xi, wall_touching) -> Contacts:
+    """All contact forces at one instant, by the kernel ``model.kernel`` selects (pure)."""
+    dtype = pos.dtype
+    use_native = (_native.resolve(model.kernel) == "native" and native_supports(model)
+                  and dtype in (jnp.float32, jnp.float64))
+    if model.kernel == "native" and not use_native:
+        raise ValueError("kernel='native': this model's contact law or parameter shapes are not "
+                         "supported by the native kernel (use kernel='jax')")
+    if not use_native:
+        return contacts_reference(model.law, model.cavity, _param_values(model), pos, vel, angvel,
+                                  model.radius, model.mass, model.inertia, model.occupancy, idx,
+                                  xi, touching, wall_xi, wall_touching)
+    pv = _param_values(model)
+    par = jnp.stack([jnp.asarray(pv[k], dtype) for k in PARAMS])
+    occ = model.occupancy
+    has_occ = occ is not None
+    occ = jnp.ones((model.n,), dtype) if occ is None else occ.astype(dtype)
+    return _native_contacts(model.law, has_occ, pos, vel, angvel, model.radius.astype(dtype),
+                            model.mass.astype(dtype), model.inertia.astype(dtype), occ,
+                            idx.astype(jnp.int32), xi, touching, wall_xi, wall_touching, par)

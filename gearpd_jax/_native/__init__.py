@@ -1,0 +1,145 @@
+"""The native contact kernel: build, load and register (CPU only).
+
+``contacts.cc`` evaluates every particle–particle and particle–wall contact of one step in one
+loop (what LIGGGHTS does) and is called from jitted code as an XLA FFI custom call. It is
+compiled on first use with the system C++ compiler (``$CXX``, else ``g++``/``c++``) against
+jaxlib's FFI headers and cached in ``$GEARPD_NATIVE_DIR`` (default
+``~/.cache/gearpd_jax/native``), keyed by the source, the jaxlib version, the compiler flags and
+this CPU. Without a compiler the library falls back to the pure-JAX kernel (same results,
+slower) and says so once.
+
+Selection (``Model.kernel`` or the environment variable ``GEARPD_KERNEL``): ``"native"`` (raise
+if it cannot be built), ``"jax"`` (the pure-JAX reference), ``"auto"`` (default: native on the
+CPU backend when it builds, else jax).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import warnings
+
+_SRC = os.path.join(os.path.dirname(__file__), "contacts.cc")
+_FLAGS = ["-O3", "-march=native", "-std=c++17", "-shared", "-fPIC", "-w"]
+TARGETS = {"float64": "gearpd_contacts_f64", "float32": "gearpd_contacts_f32"}
+_STATE: dict = {}
+
+
+def _cpu_id() -> str:
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith(("flags", "Features", "model name")):
+                    return line
+    except OSError:
+        pass
+    return platform.processor()
+
+
+def _compiler():
+    for c in (os.environ.get("CXX"), "g++", "c++", "clang++"):
+        if c and shutil.which(c):
+            return c
+    return None
+
+
+def library_path() -> str | None:
+    """Path of the compiled kernel, building it if needed; None (with the reason kept) if not."""
+    if "path" in _STATE:
+        return _STATE["path"]
+    import jax
+    import jaxlib
+
+    cxx = _compiler()
+    if cxx is None:
+        _STATE.update(path=None, reason="no C++ compiler found (set CXX)")
+        return None
+    with open(_SRC, "rb") as fh:
+        src = fh.read()
+    key = hashlib.sha256(b"\0".join([src, jaxlib.__version__.encode(), " ".join(_FLAGS).encode(),
+                                     cxx.encode(), _cpu_id().encode(),
+                                     platform.machine().encode()])).hexdigest()[:16]
+    cache = os.environ.get("GEARPD_NATIVE_DIR",
+                           os.path.join(os.path.expanduser("~"), ".cache", "gearpd_jax", "native"))
+    path = os.path.join(cache, f"contacts-{key}.so")
+    if not os.path.exists(path):
+        try:
+            os.makedirs(cache, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(suffix=".so", dir=cache)
+            os.close(fd)
+            cmd = [cxx, *_FLAGS, f"-I{jax.ffi.include_dir()}", _SRC, "-o", tmp]
+            proc = subprocess.run(cmd, capture_output=True, text=True)
+            if proc.returncode != 0:
+                os.unlink(tmp)
+                _STATE.update(path=None, reason=f"compiling the kernel failed: {proc.stderr[-2000:]}")
+                return None
+            os.replace(tmp, path)  # atomic: concurrent builders never load a half-written file
+        except OSError as e:
+            _STATE.update(path=None, reason=f"building the kernel failed: {e}")
+            return None
+    _STATE["path"] = path
+    return path
+
+
+def available() -> bool:
+    """Build (once), load and register the kernel; True when it can be called."""
+    if "ok" in _STATE:
+        return _STATE["ok"]
+    path = library_path()
+    ok = False
+    if path is not None:
+        import ctypes
+
+        import jax
+
+        try:
+            lib = ctypes.cdll.LoadLibrary(path)
+            jax.ffi.register_ffi_target(TARGETS["float64"], jax.ffi.pycapsule(lib.GearpdContactsF64),
+                                        platform="cpu")
+            jax.ffi.register_ffi_target(TARGETS["float32"], jax.ffi.pycapsule(lib.GearpdContactsF32),
+                                        platform="cpu")
+            for name in ("Block", "Rebuild"):
+                for bits in ("64", "32"):
+                    jax.ffi.register_ffi_target(f"gearpd_{name.lower()}_f{bits}",
+                                                jax.ffi.pycapsule(getattr(lib, f"Gearpd{name}F{bits}")),
+                                                platform="cpu")
+            _STATE["lib"] = lib
+            ok = True
+        except (OSError, AttributeError) as e:
+            _STATE["reason"] = f"loading the kernel failed: {e}"
+    _STATE["ok"] = ok
+    return ok
+
+
+def reason() -> str:
+    """Why the native kernel is not available ('' when it is)."""
+    return "" if available() else _STATE.get("reason", "unknown")
+
+
+def resolve(kernel: str) -> str:
+    """``"native"`` or ``"jax"`` for a requested kernel (see the module docstring)."""
+    import jax
+
+    requested = os.environ.get("GEARPD_KERNEL", kernel) if kernel == "auto" else kernel
+    if requested not in ("auto", "native", "jax"):
+        raise ValueError(f"kernel: expected 'auto', 'native' or 'jax', got {requested!r}")
+    if requested == "jax":
+        return "jax"
+    cpu = jax.default_backend() == "cpu"
+    if requested == "native":
+        if not cpu:
+            raise ValueError("kernel='native' runs on the CPU backend only")
+        if not available():
+            raise RuntimeError(f"kernel='native' is not available: {reason()}")
+        return "native"
+    if cpu and available():
+        return "native"
+    if cpu and not _STATE.get("warned"):
+        _STATE["warned"] = True
+        warnings.warn(f"gearpd_jax: native contact kernel unavailable ({reason()}); "
+                      "using the pure-JAX kernel (slower)", RuntimeWarning, stacklevel=2)
+    return "jax"

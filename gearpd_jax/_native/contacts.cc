@@ -1,0 +1,710 @@
+// gearpd-jax: all contact forces of one step in one pass (XLA FFI custom call, CPU).
+//
+// The specification is the pure-JAX reference, gearpd_jax._integrate.contacts_reference
+// (particle pairs from the half pair list, then the three walls of the cylindrical hole), with
+// the contact laws of gearpd_jax._contact. Each contact is evaluated once and writes all its
+// outputs; the tests compare every output with the reference. Tangents are not computed here:
+// the Python wrapper's custom_jvp differentiates the reference instead.
+//
+// Batched calls (jax.vmap with vmap_method="broadcast_all") stack members on leading axes; the
+// kernel loops over them.
+
+#include <algorithm>
+#include <cmath>
+#include <cstdint>
+#include <vector>
+
+#include "xla/ffi/api/ffi.h"
+
+namespace ffi = xla::ffi;
+
+namespace {
+
+constexpr double kSqrt56 = 0.9128709291752768;  // sqrt(5/6)
+
+template <typename T>
+struct V3 {
+  T x, y, z;
+};
+template <typename T>
+inline V3<T> operator+(V3<T> a, V3<T> b) { return {a.x + b.x, a.y + b.y, a.z + b.z}; }
+template <typename T>
+inline V3<T> operator-(V3<T> a, V3<T> b) { return {a.x - b.x, a.y - b.y, a.z - b.z}; }
+template <typename T>
+inline V3<T> operator*(T s, V3<T> a) { return {s * a.x, s * a.y, s * a.z}; }
+template <typename T>
+inline T dot(V3<T> a, V3<T> b) { return a.x * b.x + a.y * b.y + a.z * b.z; }
+template <typename T>
+inline V3<T> cross(V3<T> a, V3<T> b) {
+  return {a.y * b.z - a.z * b.y, a.z * b.x - a.x * b.z, a.x * b.y - a.y * b.x};
+}
+template <typename T>
+inline T norm(V3<T> a) {
+  T s = dot(a, a);
+  return s > 0 ? std::sqrt(s) : T(0);
+}
+template <typename T>
+inline T safe_div(T a, T b) { return b != 0 ? a / b : T(0); }
+template <typename T>
+inline V3<T> load(const T* p) { return {p[0], p[1], p[2]}; }
+template <typename T>
+inline void store(T* p, V3<T> a) { p[0] = a.x; p[1] = a.y; p[2] = a.z; }
+template <typename T>
+inline void add(T* p, V3<T> a) { p[0] += a.x; p[1] += a.y; p[2] += a.z; }
+
+// gearpd_jax._smooth.smooth_relu / smooth_saturation
+template <typename T>
+inline T smooth_relu(T x, T eps) {
+  if (eps == 0) return x > 0 ? x : T(0);
+  T u = x / eps;  // eps * logaddexp(u, 0)
+  return eps * (std::max(u, T(0)) + std::log1p(std::exp(-std::fabs(u))));
+}
+template <typename T>
+inline T smooth_sat(T x, T eps) {
+  if (eps == 0) return std::min(x, T(1));
+  T m0 = T(0.5) * (T(1) - std::sqrt(T(1) + eps * eps));
+  T m = T(0.5) * (x + T(1) - std::sqrt((x - T(1)) * (x - T(1)) + eps * eps));
+  return (m - m0) / (T(1) - m0);
+}
+
+template <typename T>
+struct Props {
+  T r_eff, m_eff, i_eff, e_star, g_star, kt_ratio;
+};
+
+template <typename T>
+struct Law {
+  int law;      // 0 Hertz-Mindlin, 1 linear spring-dashpot
+  bool rolling;
+  T eps_ov, eps_fr, beta, mu, mu_roll, dt;
+  T cut;  // a contact is active (keeps its history, exerts force) for delta > cut
+};
+
+// AbstractContactLaw: active = delta > -30 eps with overlap smoothing, delta > 0 without.
+template <typename T>
+inline T active_cut(double eps_ov) { return eps_ov > 0 ? T(-30) * T(eps_ov) : T(0); }
+
+template <typename T>
+struct Out {
+  V3<T> f_el, f_nd, f_t, tq_roll, xi;
+  T u_n, u_t, ratio;
+  bool touching, active;
+};
+
+// AbstractContactLaw.__call__ for one contact.
+template <typename T>
+inline Out<T> contact(const Law<T>& L, const Props<T>& p, T delta, V3<T> n, V3<T> v_rel,
+                      V3<T> w_rel, V3<T> xi) {
+  Out<T> o;
+  T d = smooth_relu(delta, L.eps_ov);
+  o.active = delta > L.cut;
+  o.touching = delta > 0;
+  T f_el, gamma_n, k_t, gamma_t, u_n;
+  if (L.law == 0) {
+    T rd = p.r_eff * d;
+    T sqrt_rd = rd > 0 ? std::sqrt(rd) : T(0);
+    T s_n = T(2) * p.e_star * sqrt_rd;
+    k_t = T(8) * p.g_star * sqrt_rd;
+    f_el = T(4.0 / 3.0) * p.e_star * sqrt_rd * d;
+    T sm = s_n * p.m_eff, km = k_t * p.m_eff;
+    gamma_n = T(-2 * kSqrt56) * L.beta * (sm > 0 ? std::sqrt(sm) : T(0));
+    gamma_t = T(-2 * kSqrt56) * L.beta * (km > 0 ? std::sqrt(km) : T(0));
+    u_n = T(8.0 / 15.0) * p.e_star * sqrt_rd * d * d;
+  } else {
+    T k = T(4.0 / 3.0) * p.e_star * std::sqrt(p.r_eff);
+    T zeta = -L.beta;
+    k_t = p.kt_ratio * k;
+    T on = d > 0 ? T(1) : T(0);
+    gamma_n = T(2) * zeta * std::sqrt(p.m_eff * k) * on;
+    gamma_t = T(2) * zeta * std::sqrt(p.m_eff * k_t) * on;
+    f_el = k * d;
+    u_n = T(0.5) * k * d * d;
+  }
+  T ddot = -dot(v_rel, n);
+  T f_nd = gamma_n * ddot;
+  T fn = f_el + f_nd;
+
+  T xi_norm0 = norm(xi);
+  V3<T> xi_p = xi - dot(xi, n) * n;
+  xi_p = safe_div(xi_norm0, norm(xi_p)) * xi_p;
+  V3<T> v_t = v_rel - dot(v_rel, n) * n;
+  V3<T> xi_trial = xi_p + L.dt * v_t;
+  V3<T> f_trial = T(-1) * (k_t * xi_trial + gamma_t * v_t);
+  T ftm = norm(f_trial);
+  T limit = L.mu * std::max(fn, T(0));
+  T x = safe_div(ftm, limit);
+  T lam = ftm > 0 ? safe_div(limit * smooth_sat(x, L.eps_fr), ftm) : T(1);
+  if (!(limit > 0)) lam = 0;
+  V3<T> f_t = lam * f_trial;
+  o.xi = o.active ? lam * xi_trial : V3<T>{0, 0, 0};
+  T u_t = T(0.5) * k_t * dot(o.xi, o.xi);
+
+  V3<T> tq{0, 0, 0};
+  if (L.rolling) {
+    T w_norm = norm(w_rel);
+    T cap = L.mu_roll * p.r_eff * std::max(fn, T(0));
+    T mag = cap * smooth_sat(safe_div(p.i_eff * w_norm / L.dt, cap), L.eps_fr);
+    tq = T(-1) * (mag * safe_div(T(1), w_norm)) * w_rel;
+  }
+  if (o.active) {
+    o.f_el = f_el * n;
+    o.f_nd = f_nd * n;
+    o.f_t = f_t;
+    o.tq_roll = tq;
+    o.u_n = u_n;
+    o.u_t = u_t;
+  } else {
+    o.f_el = o.f_nd = o.f_t = o.tq_roll = V3<T>{0, 0, 0};
+    o.u_n = o.u_t = 0;
+  }
+  o.ratio = o.touching ? delta / p.r_eff : T(0);
+  return o;
+}
+
+// Parameter vector layout (must match gearpd_jax._native.PARAMS).
+enum { kEpp, kGpp, kKtpp, kEpw, kGpw, kKtpw, kBeta, kMu, kMuRoll, kDt, kCavR, kCavDepth, kNPar };
+
+// Everything one contact evaluation of a member reads and writes.
+template <typename T>
+struct Sums {
+  T u_n, u_t, max_ov, f_p;
+  int32_t new_pp, new_pw;
+};
+
+// All contacts of one member at one instant. F (n, 15) receives per particle
+// [f_el, f_nd, f_t, tq_t, tq_roll]; histories and touching flags are updated in place (each
+// slot is read before it is written, by its own contact only).
+template <typename T>
+Sums<T> eval_contacts(int64_t n, int64_t np, const T* pos, const T* vel, const T* w, const T* r,
+                      const T* m, const T* in, const T* occ, const int32_t* ii, const int32_t* jj,
+                      T* xi, bool* touch, T* wxi, bool* wtouch, const T* par, const Law<T>& L,
+                      T* F) {
+  std::fill(F, F + n * 15, T(0));
+  Sums<T> s{0, 0, 0, 0, 0, 0};
+  T f_wall_y = 0;
+
+  // -- particle pairs (half list, padding j = n) --
+  for (int64_t k = 0; k < np; ++k) {
+    const int64_t i = ii[k], j = jj[k];
+    if (!(j < n) || i < 0 || i >= n) {
+      store(xi + 3 * k, V3<T>{0, 0, 0});
+      touch[k] = false;
+      continue;
+    }
+    V3<T> dvec = load(pos + 3 * i) - load(pos + 3 * j);
+    T dist = norm(dvec);
+    V3<T> nrm = safe_div(T(1), dist) * dvec;
+    T ri = r[i], rj = r[j];
+    T delta = ri + rj - dist;
+    if (!(delta > L.cut)) {  // not active: every output of the reference is masked to zero
+      store(xi + 3 * k, V3<T>{0, 0, 0});
+      touch[k] = false;
+      continue;
+    }
+    T half = T(0.5) * std::max(delta, T(0));
+    T li = ri - half, lj = rj - half;
+    V3<T> wi = load(w + 3 * i), wj = load(w + 3 * j);
+    V3<T> v_rel = load(vel + 3 * i) - load(vel + 3 * j) + cross(wi, (-li) * nrm) -
+                  cross(wj, lj * nrm);
+    T mi = m[i], mj = m[j], Ii = in[i], Ij = in[j];
+    Props<T> p{ri * rj / (ri + rj), mi * mj / (mi + mj), Ii * Ij / (Ii + Ij),
+               par[kEpp], par[kGpp], par[kKtpp]};
+    Out<T> o = contact(L, p, delta, nrm, v_rel, wi - wj, load(xi + 3 * k));
+    store(xi + 3 * k, o.xi);
+    const bool was = touch[k];
+    touch[k] = o.touching;
+    V3<T> nxf = cross(nrm, o.f_t);
+    T wi_occ = occ[i], wj_occ = occ[j], wij = wi_occ * wj_occ;
+    T* Fi = F + 15 * i;
+    T* Fj = F + 15 * j;
+    add(Fi + 0, wj_occ * o.f_el);
+    add(Fi + 3, wj_occ * o.f_nd);
+    add(Fi + 6, wj_occ * o.f_t);
+    add(Fi + 9, (-li * wj_occ) * nxf);
+    add(Fi + 12, wj_occ * o.tq_roll);
+    add(Fj + 0, (-wi_occ) * o.f_el);
+    add(Fj + 3, (-wi_occ) * o.f_nd);
+    add(Fj + 6, (-wi_occ) * o.f_t);
+    add(Fj + 9, (-lj * wi_occ) * nxf);
+    add(Fj + 12, (-wi_occ) * o.tq_roll);
+    if (o.touching && !was && wij > 0) ++s.new_pp;
+    s.u_n += wij * o.u_n;
+    s.u_t += wij * o.u_t;
+    if (wij > 0) s.max_ov = std::max(s.max_ov, o.ratio);
+  }
+
+  // -- walls: mantle, bottom plate, top plate; R* = R_i, m* = m_i --
+  const T cav_r = par[kCavR], half_depth = T(0.5) * par[kCavDepth];
+  for (int64_t i = 0; i < n; ++i) {
+    V3<T> x = load(pos + 3 * i), v = load(vel + 3 * i), wi = load(w + 3 * i);
+    T ri = r[i];
+    V3<T> rho_vec{x.x, x.y, 0};
+    T rho = norm(rho_vec);
+    V3<T> n_m = rho > 0 ? (T(-1) / rho) * rho_vec : V3<T>{-1, 0, 0};
+    const T deltas[3] = {ri + rho - cav_r, ri - (x.z + half_depth), ri - (half_depth - x.z)};
+    const V3<T> normals[3] = {n_m, {0, 0, 1}, {0, 0, -1}};
+    Props<T> p{ri, m[i], in[i], par[kEpw], par[kGpw], par[kKtpw]};
+    T* Fi = F + 15 * i;
+    T wocc = occ[i];
+    for (int k = 0; k < 3; ++k) {
+      if (!(deltas[k] > L.cut)) {  // not active (see the pair loop)
+        store(wxi + 9 * i + 3 * k, V3<T>{0, 0, 0});
+        wtouch[3 * i + k] = false;
+        continue;
+      }
+      T lw = ri - T(0.5) * std::max(deltas[k], T(0));
+      V3<T> nk = normals[k];
+      V3<T> vw = v + cross(wi, (-lw) * nk);
+      Out<T> o = contact(L, p, deltas[k], nk, vw, wi, load(wxi + 9 * i + 3 * k));
+      store(wxi + 9 * i + 3 * k, o.xi);
+      const bool was = wtouch[3 * i + k];
+      wtouch[3 * i + k] = o.touching;
+      add(Fi + 0, o.f_el);
+      add(Fi + 3, o.f_nd);
+      add(Fi + 6, o.f_t);
+      add(Fi + 9, (-lw) * cross(nk, o.f_t));
+      add(Fi + 12, o.tq_roll);
+      f_wall_y += wocc * (o.f_el.y + o.f_nd.y + o.f_t.y);
+      if (o.touching && !was && wocc > 0) ++s.new_pw;
+      s.u_n += wocc * o.u_n;
+      s.u_t += wocc * o.u_t;
+      if (wocc > 0) s.max_ov = std::max(s.max_ov, o.ratio);
+    }
+  }
+  s.f_p = -f_wall_y;  // force of the particles on the walls along y
+  return s;
+}
+
+template <ffi::DataType DT>
+ffi::Error Contacts(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> angvel_b,
+                    ffi::Buffer<DT> r_b, ffi::Buffer<DT> m_b, ffi::Buffer<DT> inertia_b,
+                    ffi::Buffer<DT> occ_b, ffi::Buffer<ffi::S32> idx_b, ffi::Buffer<DT> xi_b,
+                    ffi::Buffer<ffi::PRED> touch_b, ffi::Buffer<DT> wxi_b,
+                    ffi::Buffer<ffi::PRED> wtouch_b, ffi::Buffer<DT> par_b,
+                    ffi::ResultBuffer<DT> forces_r, ffi::ResultBuffer<DT> xi_r,
+                    ffi::ResultBuffer<ffi::PRED> touch_r, ffi::ResultBuffer<DT> wxi_r,
+                    ffi::ResultBuffer<ffi::PRED> wtouch_r, ffi::ResultBuffer<DT> fsum_r,
+                    ffi::ResultBuffer<ffi::S32> isum_r, int32_t law, int32_t rolling,
+                    double eps_ov, double eps_fr) {
+  using T = ffi::NativeType<DT>;
+  auto rdims = r_b.dimensions();
+  auto xdims = xi_b.dimensions();
+  if (rdims.size() < 1 || xdims.size() < 2) return ffi::Error::InvalidArgument("bad ranks");
+  const int64_t n = rdims.back();
+  const int64_t np = xdims[xdims.size() - 2];
+  if (n == 0) return ffi::Error::Success();
+  const int64_t nb = r_b.element_count() / n;
+  if (pos_b.element_count() != nb * n * 3 || xi_b.element_count() != nb * np * 3 ||
+      idx_b.element_count() != nb * 2 * np || par_b.element_count() != nb * kNPar ||
+      occ_b.element_count() != nb * n || wxi_b.element_count() != nb * n * 9)
+    return ffi::Error::InvalidArgument("gearpd contacts: inconsistent shapes");
+
+  for (int64_t b = 0; b < nb; ++b) {
+    const T* par = par_b.typed_data() + b * kNPar;
+    T* xi_o = xi_r->typed_data() + b * np * 3;
+    bool* touch_o = touch_r->typed_data() + b * np;
+    T* wxi_o = wxi_r->typed_data() + b * n * 9;
+    bool* wtouch_o = wtouch_r->typed_data() + b * n * 3;
+    std::copy_n(xi_b.typed_data() + b * np * 3, np * 3, xi_o);
+    std::copy_n(touch_b.typed_data() + b * np, np, touch_o);
+    std::copy_n(wxi_b.typed_data() + b * n * 9, n * 9, wxi_o);
+    std::copy_n(wtouch_b.typed_data() + b * n * 3, n * 3, wtouch_o);
+    const int32_t* ii = idx_b.typed_data() + b * 2 * np;
+    Law<T> L{law, rolling != 0, T(eps_ov), T(eps_fr), par[kBeta], par[kMu], par[kMuRoll], par[kDt],
+           active_cut<T>(eps_ov)};
+    Sums<T> s = eval_contacts<T>(
+        n, np, pos_b.typed_data() + b * n * 3, vel_b.typed_data() + b * n * 3,
+        angvel_b.typed_data() + b * n * 3, r_b.typed_data() + b * n, m_b.typed_data() + b * n,
+        inertia_b.typed_data() + b * n, occ_b.typed_data() + b * n, ii, ii + np, xi_o, touch_o,
+        wxi_o, wtouch_o, par, L, forces_r->typed_data() + b * n * 15);
+    T* fsum = fsum_r->typed_data() + b * 4;
+    int32_t* isum = isum_r->typed_data() + b * 2;
+    fsum[0] = s.u_n;
+    fsum[1] = s.u_t;
+    fsum[2] = s.max_ov;
+    fsum[3] = s.f_p;
+    isum[0] = s.new_pp;
+    isum[1] = s.new_pw;
+  }
+  return ffi::Error::Success();
+}
+
+// Extra parameters of a block (after the contact parameters).
+enum { kGravity = kNPar, kPitch, kAngle, kCarM, kCarK, kCarC, kNBlockPar };
+// Scalar state: time, carrier, stored energies and the energy ledger.
+enum { sT, sZ, sZdot, sZddot, sUn, sUt, sDn, sDt, sDr, sWbody, sA2, sMaxOv, kNScal };
+
+// K velocity-Verlet steps with the energy ledger: gearpd_jax._integrate.step, K times.
+// Forces (n, 21) per particle: [f_el, f_nd, f_t, tq_t, tq_roll, f_body, tq_body].
+template <ffi::DataType DT>
+ffi::Error Block(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> angvel_b,
+                 ffi::Buffer<DT> forces_b, ffi::Buffer<DT> r_b, ffi::Buffer<DT> m_b,
+                 ffi::Buffer<DT> inertia_b, ffi::Buffer<DT> occ_b, ffi::Buffer<ffi::S32> idx_b,
+                 ffi::Buffer<DT> xi_b, ffi::Buffer<ffi::PRED> touch_b, ffi::Buffer<DT> path_b,
+                 ffi::Buffer<DT> wxi_b, ffi::Buffer<ffi::PRED> wtouch_b, ffi::Buffer<DT> scal_b,
+                 ffi::Buffer<ffi::S32> cnt_b, ffi::Buffer<DT> par_b, ffi::Buffer<DT> kin_b,
+                 ffi::ResultBuffer<DT> pos_r, ffi::ResultBuffer<DT> vel_r,
+                 ffi::ResultBuffer<DT> angvel_r, ffi::ResultBuffer<DT> forces_r,
+                 ffi::ResultBuffer<DT> xi_r, ffi::ResultBuffer<ffi::PRED> touch_r,
+                 ffi::ResultBuffer<DT> path_r, ffi::ResultBuffer<DT> wxi_r,
+                 ffi::ResultBuffer<ffi::PRED> wtouch_r, ffi::ResultBuffer<DT> scal_r,
+                 ffi::ResultBuffer<ffi::S32> cnt_r, int32_t law, int32_t rolling, double eps_ov,
+                 double eps_fr, int32_t frame, int32_t carrier, int32_t weighted) {
+  using T = ffi::NativeType<DT>;
+  auto rdims = r_b.dimensions();
+  auto xdims = xi_b.dimensions();
+  auto kdims = kin_b.dimensions();
+  if (rdims.size() < 1 || xdims.size() < 2 || kdims.size() < 2)
+    return ffi::Error::InvalidArgument("bad ranks");
+  const int64_t n = rdims.back();
+  const int64_t np = xdims[xdims.size() - 2];
+  const int64_t nk = kdims[kdims.size() - 2];
+  if (n == 0) return ffi::Error::Success();
+  const int64_t nb = r_b.element_count() / n;
+  if (pos_b.element_count() != nb * n * 3 || forces_b.element_count() != nb * n * 21 ||
+      xi_b.element_count() != nb * np * 3 || idx_b.element_count() != nb * 2 * np ||
+      par_b.element_count() != nb * kNBlockPar || kin_b.element_count() != nb * nk * 6 ||
+      scal_b.element_count() != nb * kNScal || cnt_b.element_count() != nb * 2 ||
+      occ_b.element_count() != nb * n || wxi_b.element_count() != nb * n * 9)
+    return ffi::Error::InvalidArgument("gearpd block: inconsistent shapes");
+  std::vector<T> scratch(n * 15 + n * 21);
+
+  for (int64_t b = 0; b < nb; ++b) {
+    T* pos = pos_r->typed_data() + b * n * 3;
+    T* vel = vel_r->typed_data() + b * n * 3;
+    T* w = angvel_r->typed_data() + b * n * 3;
+    T* F0 = forces_r->typed_data() + b * n * 21;
+    T* xi = xi_r->typed_data() + b * np * 3;
+    bool* touch = touch_r->typed_data() + b * np;
+    T* path = path_r->typed_data() + b * n;
+    T* wxi = wxi_r->typed_data() + b * n * 9;
+    bool* wtouch = wtouch_r->typed_data() + b * n * 3;
+    T* sc = scal_r->typed_data() + b * kNScal;
+    int32_t* cnt = cnt_r->typed_data() + b * 2;
+    std::copy_n(pos_b.typed_data() + b * n * 3, n * 3, pos);
+    std::copy_n(vel_b.typed_data() + b * n * 3, n * 3, vel);
+    std::copy_n(angvel_b.typed_data() + b * n * 3, n * 3, w);
+    std::copy_n(forces_b.typed_data() + b * n * 21, n * 21, F0);
+    std::copy_n(xi_b.typed_data() + b * np * 3, np * 3, xi);
+    std::copy_n(touch_b.typed_data() + b * np, np, touch);
+    std::copy_n(path_b.typed_data() + b * n, n, path);
+    std::copy_n(wxi_b.typed_data() + b * n * 9, n * 9, wxi);
+    std::copy_n(wtouch_b.typed_data() + b * n * 3, n * 3, wtouch);
+    std::copy_n(scal_b.typed_data() + b * kNScal, kNScal, sc);
+    std::copy_n(cnt_b.typed_data() + b * 2, 2, cnt);
+    const T* r = r_b.typed_data() + b * n;
+    const T* m = m_b.typed_data() + b * n;
+    const T* in = inertia_b.typed_data() + b * n;
+    const T* occ = occ_b.typed_data() + b * n;
+    const int32_t* ii = idx_b.typed_data() + b * 2 * np;
+    const T* par = par_b.typed_data() + b * kNBlockPar;
+    const T* kin = kin_b.typed_data() + b * nk * 6;
+    const T dt = par[kDt], half_dt = T(0.5) * par[kDt];
+    const T g0 = par[kGravity], pitch = par[kPitch], angle = par[kAngle];
+    Law<T> L{law, rolling != 0, T(eps_ov), T(eps_fr), par[kBeta], par[kMu], par[kMuRoll], dt,
+           active_cut<T>(eps_ov)};
+    T* Fc = scratch.data();            // contact forces of the new instant (n, 15)
+    T* F1 = scratch.data() + n * 15;   // all forces of the new instant (n, 21)
+    std::vector<T> dx(n * 6);          // displacements and rotations of the step
+
+    for (int64_t k = 0; k < nk; ++k) {
+      // 1-2. kick and drift
+      for (int64_t i = 0; i < n; ++i) {
+        const T* f = F0 + 21 * i;
+        const T im = T(1) / m[i], ii_ = T(1) / in[i];
+        for (int c = 0; c < 3; ++c) {
+          T force = f[c] + f[3 + c] + f[6 + c] + f[15 + c];
+          T torque = f[9 + c] + f[12 + c] + f[18 + c];
+          vel[3 * i + c] += half_dt * force * im;
+          w[3 * i + c] += half_dt * torque * ii_;
+          dx[6 * i + c] = dt * vel[3 * i + c];
+          dx[6 * i + 3 + c] = dt * w[3 * i + c];
+          pos[3 * i + c] += dx[6 * i + c];
+        }
+        path[i] += norm(load(vel + 3 * i)) * dt;
+      }
+      sc[sT] += dt;
+      const T zdot_half = sc[sZdot] + half_dt * sc[sZddot];
+      const T z_new = sc[sZ] + dt * zdot_half;
+
+      // 3. forces at the new instant
+      Sums<T> s = eval_contacts<T>(n, np, pos, vel, w, r, m, in, occ, ii, ii + np, xi, touch,
+                                   wxi, wtouch, par, L, Fc);
+      const T theta = kin[6 * k], omega = kin[6 * k + 1], alpha = kin[6 * k + 2];
+      const V3<T> acc{kin[6 * k + 3], kin[6 * k + 4], kin[6 * k + 5]};
+      const T base = acc.y + pitch * alpha;
+      T a_c;
+      V3<T> hole = acc;
+      if (carrier) {
+        a_c = (s.f_p - par[kCarK] * z_new - par[kCarC] * zdot_half) / par[kCarM];
+        hole.y += a_c - base;
+      } else {
+        a_c = base;
+      }
+      const T w2 = omega * omega;
+      const T sph = std::sin(theta + angle), cph = std::cos(theta + angle);
+      for (int64_t i = 0; i < n; ++i) {
+        const T rx = pos[3 * i] + pitch, ry = pos[3 * i + 1];
+        T ax, ay;
+        if (frame == 0) {
+          ax = -g0 * sph + w2 * rx + alpha * ry + T(2) * omega * vel[3 * i + 1];
+          ay = -g0 * cph + w2 * ry - alpha * rx - T(2) * omega * vel[3 * i];
+        } else {
+          ax = w2 * rx;
+          ay = -g0 + w2 * ry;
+        }
+        T* f1 = F1 + 21 * i;
+        std::copy_n(Fc + 15 * i, 15, f1);
+        f1[15] = m[i] * (ax - hole.x);
+        f1[16] = m[i] * (ay - hole.y);
+        f1[17] = m[i] * (T(0) - hole.z);
+        f1[18] = 0;
+        f1[19] = 0;
+        f1[20] = frame == 0 ? in[i] * (-alpha) : T(0);
+      }
+
+      // 4. kick; the carrier
+      for (int64_t i = 0; i < n; ++i) {
+        const T* f = F1 + 21 * i;
+        const T im = T(1) / m[i], ii_ = T(1) / in[i];
+        for (int c = 0; c < 3; ++c) {
+          vel[3 * i + c] += half_dt * (f[c] + f[3 + c] + f[6 + c] + f[15 + c]) * im;
+          w[3 * i + c] += half_dt * (f[9 + c] + f[12 + c] + f[18 + c]) * ii_;
+        }
+      }
+      if (carrier) {
+        sc[sZddot] = a_c - base;
+        sc[sZdot] = zdot_half + half_dt * sc[sZddot];
+        sc[sZ] = z_new;
+      } else {
+        sc[sZddot] = 0;
+        sc[sZdot] = zdot_half;
+      }
+
+      // the ledger: trapezoidal works of each force category over the step
+      T w_el = 0, w_nd = 0, w_t = 0, w_roll = 0, w_body = 0;
+      for (int64_t i = 0; i < n; ++i) {
+        const T* a = F0 + 21 * i;
+        const T* c = F1 + 21 * i;
+        const T* d = dx.data() + 6 * i;
+        T nd = 0, t = 0, roll = 0, body = 0;
+        for (int q = 0; q < 3; ++q) {
+          nd += (a[3 + q] + c[3 + q]) * d[q];
+          t += (a[6 + q] + c[6 + q]) * d[q] + (a[9 + q] + c[9 + q]) * d[3 + q];
+          roll += (a[12 + q] + c[12 + q]) * d[3 + q];
+          body += (a[15 + q] + c[15 + q]) * d[q] + (a[18 + q] + c[18 + q]) * d[3 + q];
+        }
+        const T wt = weighted ? occ[i] : T(1);
+        w_nd += wt * nd;
+        w_t += wt * t;
+        w_roll += wt * roll;
+        w_body += wt * body;
+      }
+      (void)w_el;
+      sc[sDn] -= T(0.5) * w_nd;
+      sc[sDt] -= T(0.5) * w_t + (s.u_t - sc[sUt]);
+      sc[sDr] -= T(0.5) * w_roll;
+      sc[sWbody] += T(0.5) * w_body;
+      cnt[0] += s.new_pp;
+      cnt[1] += s.new_pw;
+      sc[sA2] += a_c * a_c * dt;
+      sc[sMaxOv] = std::max(sc[sMaxOv], s.max_ov);
+      sc[sUn] = s.u_n;
+      sc[sUt] = s.u_t;
+      std::copy_n(F1, n * 21, F0);
+    }
+  }
+  return ffi::Error::Success();
+}
+
+// Half pair list of every pair closer than the cutoff, sorted by key i (n + 1) + j (i < j),
+// padded with (n, n) and key n (n + 1) + n; src[k] is the slot of the same pair in the old
+// (sorted) list, or -1. Cell list over the positions' bounding box, cells >= cutoff.
+// gearpd_jax._pairs.rebuild (jax-md's cell list + sort + history lookup) is the reference.
+template <ffi::DataType DT>
+ffi::Error Rebuild(ffi::Buffer<DT> pos_b, ffi::Buffer<ffi::S32> oldkey_b, ffi::Buffer<DT> cut_b,
+                   ffi::ResultBuffer<ffi::S32> idx_r, ffi::ResultBuffer<ffi::S32> key_r,
+                   ffi::ResultBuffer<ffi::S32> src_r, ffi::ResultBuffer<ffi::PRED> over_r) {
+  using T = ffi::NativeType<DT>;
+  auto pdims = pos_b.dimensions();
+  auto kdims = oldkey_b.dimensions();
+  if (pdims.size() < 2 || kdims.size() < 1) return ffi::Error::InvalidArgument("bad ranks");
+  const int64_t n = pdims[pdims.size() - 2];
+  const int64_t np = kdims.back();
+  if (n == 0) return ffi::Error::Success();
+  const int64_t nb = pos_b.element_count() / (3 * n);
+  if (oldkey_b.element_count() != nb * np || cut_b.element_count() != nb)
+    return ffi::Error::InvalidArgument("gearpd rebuild: inconsistent shapes");
+  const int64_t pad = n * (n + 1) + n;
+  std::vector<int32_t> head, next(n), cand;
+  std::vector<int64_t> cell(n);
+  for (int64_t b = 0; b < nb; ++b) {
+    const T* pos = pos_b.typed_data() + b * n * 3;
+    const int32_t* oldkey = oldkey_b.typed_data() + b * np;
+    const T cut = cut_b.typed_data()[b];
+    int32_t* ii = idx_r->typed_data() + b * 2 * np;
+    int32_t* jj = ii + np;
+    int32_t* key = key_r->typed_data() + b * np;
+    int32_t* src = src_r->typed_data() + b * np;
+    bool overflow = false;
+    T lo[3], hi[3];
+    for (int c = 0; c < 3; ++c) { lo[c] = pos[c]; hi[c] = pos[c]; }
+    for (int64_t i = 0; i < n; ++i)
+      for (int c = 0; c < 3; ++c) {
+        T x = pos[3 * i + c];
+        if (!(x == x)) continue;  // NaN: the driver's NaN check reports it
+        lo[c] = std::min(lo[c], x);
+        hi[c] = std::max(hi[c], x);
+      }
+    // cells at least `cut` wide; at most ~ 64 n cells (a blown-up bed gets coarse cells)
+    int64_t dim[3];
+    T size[3];
+    for (int c = 0; c < 3; ++c) {
+      T ext = hi[c] - lo[c];
+      if (!(ext == ext)) ext = 0;
+      int64_t d = std::max<int64_t>(1, static_cast<int64_t>(ext / cut));
+      d = std::min<int64_t>(d, 4 * static_cast<int64_t>(std::cbrt(double(n))) + 4);
+      dim[c] = d;
+      size[c] = ext > 0 ? ext / T(d) : T(1);
+    }
+    head.assign(dim[0] * dim[1] * dim[2], -1);
+    int64_t cxyz[3];
+    for (int64_t i = 0; i < n; ++i) {
+      for (int c = 0; c < 3; ++c) {
+        T x = pos[3 * i + c];
+        int64_t q = (x == x) ? static_cast<int64_t>((x - lo[c]) / size[c]) : 0;
+        cxyz[c] = std::min<int64_t>(std::max<int64_t>(q, 0), dim[c] - 1);
+      }
+      cell[i] = (cxyz[0] * dim[1] + cxyz[1]) * dim[2] + cxyz[2];
+    }
+    for (int64_t i = n - 1; i >= 0; --i) {  // linked lists per cell
+      next[i] = head[cell[i]];
+      head[cell[i]] = static_cast<int32_t>(i);
+    }
+    const T cut2 = cut * cut;
+    int64_t count = 0, o = 0;
+    for (int64_t i = 0; i < n; ++i) {
+      const int64_t c = cell[i];
+      const int64_t cz = c % dim[2], cy = (c / dim[2]) % dim[1], cx = c / (dim[1] * dim[2]);
+      cand.clear();
+      for (int64_t ax = std::max<int64_t>(cx - 1, 0); ax <= std::min(cx + 1, dim[0] - 1); ++ax)
+        for (int64_t ay = std::max<int64_t>(cy - 1, 0); ay <= std::min(cy + 1, dim[1] - 1); ++ay)
+          for (int64_t az = std::max<int64_t>(cz - 1, 0); az <= std::min(cz + 1, dim[2] - 1); ++az)
+            for (int32_t j = head[(ax * dim[1] + ay) * dim[2] + az]; j >= 0; j = next[j]) {
+              if (j <= i) continue;
+              T dx = pos[3 * i] - pos[3 * j], dy = pos[3 * i + 1] - pos[3 * j + 1],
+                dz = pos[3 * i + 2] - pos[3 * j + 2];
+              if (dx * dx + dy * dy + dz * dz < cut2) cand.push_back(j);
+            }
+      std::sort(cand.begin(), cand.end());
+      for (int32_t j : cand) {
+        if (count < np) {
+          const int64_t kk = i * (n + 1) + j;
+          ii[count] = static_cast<int32_t>(i);
+          jj[count] = j;
+          key[count] = static_cast<int32_t>(kk);
+          while (o < np && oldkey[o] < kk) ++o;  // old keys are sorted
+          src[count] = (o < np && oldkey[o] == kk) ? static_cast<int32_t>(o) : -1;
+        } else {
+          overflow = true;
+        }
+        ++count;
+      }
+    }
+    for (int64_t k = std::min(count, np); k < np; ++k) {
+      ii[k] = static_cast<int32_t>(n);
+      jj[k] = static_cast<int32_t>(n);
+      key[k] = static_cast<int32_t>(pad);
+      src[k] = -1;
+    }
+    over_r->typed_data()[b] = overflow;
+  }
+  return ffi::Error::Success();
+}
+
+}  // namespace
+
+#define GEARPD_BIND(DT)                                                                       \
+  ffi::Ffi::Bind()                                                                            \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<ffi::S32>>()                                                           \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<ffi::PRED>>()                                                          \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<ffi::PRED>>()                                                          \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<ffi::PRED>>()                                                          \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<ffi::PRED>>()                                                          \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<ffi::S32>>()                                                           \
+      .Attr<int32_t>("law")                                                                   \
+      .Attr<int32_t>("rolling")                                                               \
+      .Attr<double>("eps_overlap")                                                            \
+      .Attr<double>("eps_friction")
+
+XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdContactsF64, Contacts<ffi::F64>, GEARPD_BIND(ffi::F64));
+XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdContactsF32, Contacts<ffi::F32>, GEARPD_BIND(ffi::F32));
+
+#define GEARPD_BIND_BLOCK(DT)                                                                 \
+  ffi::Ffi::Bind()                                                                            \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<ffi::S32>>()                                                           \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<ffi::PRED>>()                                                          \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<ffi::PRED>>()                                                          \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<ffi::S32>>()                                                           \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<ffi::PRED>>()                                                          \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<ffi::PRED>>()                                                          \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<ffi::S32>>()                                                           \
+      .Attr<int32_t>("law")                                                                   \
+      .Attr<int32_t>("rolling")                                                               \
+      .Attr<double>("eps_overlap")                                                            \
+      .Attr<double>("eps_friction")                                                           \
+      .Attr<int32_t>("frame")                                                                 \
+      .Attr<int32_t>("carrier")                                                               \
+      .Attr<int32_t>("weighted")
+
+XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdBlockF64, Block<ffi::F64>, GEARPD_BIND_BLOCK(ffi::F64));
+XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdBlockF32, Block<ffi::F32>, GEARPD_BIND_BLOCK(ffi::F32));
+
+#define GEARPD_BIND_REBUILD(DT)                                                               \
+  ffi::Ffi::Bind()                                                                            \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<ffi::S32>>()                                                           \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<ffi::S32>>()                                                           \
+      .Ret<ffi::Buffer<ffi::S32>>()                                                           \
+      .Ret<ffi::Buffer<ffi::S32>>()                                                           \
+      .Ret<ffi::Buffer<ffi::PRED>>()
+
+XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdRebuildF64, Rebuild<ffi::F64>, GEARPD_BIND_REBUILD(ffi::F64));
+XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdRebuildF32, Rebuild<ffi::F32>, GEARPD_BIND_REBUILD(ffi::F32));

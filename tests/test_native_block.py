@@ -1,0 +1,132 @@
+"""The native block (K Verlet steps in one FFI call) against the JAX steps it replaces.
+
+Short horizons only: the bed is chaotic, so two correct implementations that round differently
+separate exponentially; over a few hundred steps they agree to ~1e-9 relative.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import gearpd_jax as gp
+from gearpd_jax import _native
+from gearpd_jax._integrate import run_blocks
+from gearpd_jax._native_block import block_supported, native_block, reference_block
+
+pytestmark = pytest.mark.skipif(not _native.available(),
+                                reason=f"native kernel not built: {_native.reason()}")
+
+
+def _case(carrier=True, occupancy=False, frame="full", law="hertz"):
+    cfg = gp.SimulationConfig(diameter_mm=2.0, hole_depth_mm=6.0, fill=0.6, excitation="sine",
+                              carrier=carrier, frame=frame, rolling_friction=0.02, law=law)
+    model, pos, _ = gp.build(cfg)
+    if occupancy:
+        w = np.linspace(0.0, 1.0, model.n)
+        model = eqx.tree_at(lambda m: m.occupancy, model, jnp.asarray(w), is_leaf=lambda x: x is None)
+    pairs = gp.allocate_pairs(model, pos)
+    vel = np.random.default_rng(1).normal(0.0, 0.5, (model.n, 3))
+    s = gp.initial_state(model, pos, pairs, vel=vel)
+    # run a little with the JAX kernel so that contacts, histories and spins are live
+    ref = dataclasses.replace(model, kernel="jax")
+    s, _ = jax.jit(run_blocks, static_argnums=(2,))(ref, s, 60)
+    return model, s
+
+
+def _compare(a, b, rtol):
+    for path, x in jax.tree_util.tree_leaves_with_path(a):
+        y = b
+        for k in path:
+            y = y[k.idx] if hasattr(k, "idx") else getattr(y, k.name)
+        x, y = np.asarray(x), np.asarray(y)
+        name = jax.tree_util.keystr(path)
+        if x.dtype == bool or np.issubdtype(x.dtype, np.integer):
+            np.testing.assert_array_equal(x, y, err_msg=name)
+        else:
+            scale = max(float(np.max(np.abs(y), initial=0.0)), 1e-30)
+            np.testing.assert_allclose(x, y, rtol=0, atol=rtol * scale, err_msg=name)
+
+
+@pytest.mark.parametrize("carrier,occupancy,frame", [(True, False, "full"), (False, True, "full"),
+                                                     (False, False, "paper")],
+                         ids=["carrier", "occupancy", "paper-frame"])
+def test_native_block_equals_jax_steps(carrier, occupancy, frame):
+    model, s = _case(carrier, occupancy, frame)
+    assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(s) if jnp.issubdtype(x.dtype, jnp.floating))
+    nat = dataclasses.replace(model, kernel="native")
+    assert block_supported(nat)
+    assert int(s.ledger.collisions_pp) > 0 and int(s.ledger.collisions_pw) > 0
+    a = jax.jit(native_block)(nat, s)
+    b = jax.jit(reference_block)(nat, s)
+    _compare(a, b, 1e-10)
+    # and a few blocks with rebuilds through run_blocks (the path rollouts take)
+    (sa, ra) = jax.jit(run_blocks, static_argnums=(2,))(nat, s, 5)
+    (sb, rb) = jax.jit(run_blocks, static_argnums=(2,))(dataclasses.replace(model, kernel="jax"), s, 5)
+    _compare(ra, rb, 1e-8)
+    assert float(sa.ledger.dissipated) > float(s.ledger.dissipated)
+
+
+def test_native_block_linear_law_and_gradients():
+    model, s = _case(carrier=False, law="linear")
+    nat = dataclasses.replace(model, kernel="native")
+    _compare(jax.jit(native_block)(nat, s), jax.jit(reference_block)(nat, s), 1e-10)
+
+    def objective(e, mdl):
+        mdl = eqx.tree_at(lambda m: m.restitution, mdl, e)
+        st, _ = run_blocks(mdl, s, 2)
+        return st.ledger.dissipated
+
+    e0 = jnp.asarray(0.7)
+    ref = dataclasses.replace(model, kernel="jax")
+    g_nat = jax.jit(jax.grad(objective))(e0, nat)
+    g_ref = jax.jit(jax.grad(objective))(e0, ref)
+    np.testing.assert_allclose(g_nat, g_ref, rtol=1e-8)
+    t_nat = jax.jvp(lambda e: objective(e, nat), (e0,), (jnp.ones(()),))[1]
+    np.testing.assert_allclose(t_nat, g_ref, rtol=1e-8)
+
+
+def test_native_block_vmap():
+    model, s = _case(carrier=True)
+    nat = dataclasses.replace(model, kernel="native")
+    es = jnp.array([0.5, 0.9])
+    f = jax.jit(jax.vmap(lambda e: native_block(eqx.tree_at(lambda m: m.restitution, nat, e), s)))
+    batched = f(es)
+    for q, e in enumerate(es):
+        one = reference_block(eqx.tree_at(lambda m: m.restitution, nat, e), s)
+        _compare(jax.tree.map(lambda a: a[q], batched), one, 1e-10)
+
+
+@pytest.mark.parametrize("d,depth", [(2.0, 6.0), (1.0, 8.0)])
+def test_native_rebuild_equals_jax_md(d, depth):
+    """Same pairs, order, history carry-over and flags as jax-md's cell list + sort."""
+    from gearpd_jax import _pairs
+    from gearpd_jax._integrate import shifted
+
+    cfg = gp.SimulationConfig(diameter_mm=d, hole_depth_mm=depth, fill=0.6, excitation="sine")
+    model, pos, _ = gp.build(cfg)
+    ps = gp.allocate_pairs(model, pos)
+    rng = np.random.default_rng(0)
+    live = np.asarray(ps.idx[1] < model.n)  # padding slots never hold a history
+    ps = eqx.tree_at(lambda q: (q.xi, q.touching, q.path), ps,
+                     (jnp.asarray(rng.normal(size=ps.xi.shape) * live[:, None]),
+                      jnp.asarray((rng.uniform(size=ps.touching.shape) < 0.5) & live),
+                      jnp.asarray(rng.uniform(0, 0.6 * model.skin, model.n))))
+    moved = pos + jnp.asarray(rng.normal(0, 0.2 * model.skin, pos.shape))
+    a, oa, va = jax.jit(lambda q, x: _pairs.rebuild_native(q, x, model.skin, model.cutoff))(ps, moved)
+    b, ob, vb = jax.jit(lambda q, x: _pairs.rebuild(q, shifted(model, x), model.skin))(ps, moved)
+    assert int(jnp.sum(a.idx[1] < model.n)) > model.n  # a real list
+    assert int(jnp.sum(a.key != b.key)) == 0
+    for x, y in ((a.idx, b.idx), (a.xi, b.xi), (a.touching, b.touching), (a.path, b.path)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert bool(oa) == bool(ob) is False and bool(va) == bool(vb) is True
+    # overflow: a list too small for the pairs raises the flag
+    small = eqx.tree_at(lambda q: (q.key, q.xi, q.touching), ps,
+                        (ps.key[: model.n], ps.xi[: model.n], ps.touching[: model.n]))
+    _, o_small, _ = _pairs.rebuild_native(small, moved, model.skin, model.cutoff)
+    assert bool(o_small)
