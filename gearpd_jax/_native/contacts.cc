@@ -140,7 +140,7 @@ inline Out<T> contact(const Law<T>& L, const Props<T>& p, T delta, V3<T> n, V3<T
   T u_t = T(0.5) * k_t * dot(o.xi, o.xi);
 
   V3<T> tq{0, 0, 0};
-  if (L.rolling) {
+  if (L.rolling && L.mu_roll != 0) {  // mu_roll = 0: the reference's torque is exactly zero
     T w_norm = norm(w_rel);
     T cap = L.mu_roll * p.r_eff * std::max(fn, T(0));
     T mag = cap * smooth_sat(safe_div(p.i_eff * w_norm / L.dt, cap), L.eps_fr);
@@ -178,8 +178,8 @@ template <typename T>
 Sums<T> eval_contacts(int64_t n, int64_t np, const T* pos, const T* vel, const T* w, const T* r,
                       const T* m, const T* in, const T* occ, const int32_t* ii, const int32_t* jj,
                       T* xi, bool* touch, T* wxi, bool* wtouch, const T* par, const Law<T>& L,
-                      T* F) {
-  std::fill(F, F + n * 15, T(0));
+                      T* F, int64_t stride = 15) {
+  for (int64_t i = 0; i < n; ++i) std::fill(F + stride * i, F + stride * i + 15, T(0));
   Sums<T> s{0, 0, 0, 0, 0, 0};
   T f_wall_y = 0;
 
@@ -192,9 +192,16 @@ Sums<T> eval_contacts(int64_t n, int64_t np, const T* pos, const T* vel, const T
       continue;
     }
     V3<T> dvec = load(pos + 3 * i) - load(pos + 3 * j);
-    T dist = norm(dvec);
-    V3<T> nrm = safe_div(T(1), dist) * dvec;
     T ri = r[i], rj = r[j];
+    // cheap rejection of far pairs before the square root: active <=> dist < ri + rj - cut
+    const T reach = ri + rj - L.cut, d2 = dot(dvec, dvec);
+    if (reach > 0 && d2 > T(1.0001) * reach * reach) {
+      store(xi + 3 * k, V3<T>{0, 0, 0});
+      touch[k] = false;
+      continue;
+    }
+    T dist = d2 > 0 ? std::sqrt(d2) : T(0);
+    V3<T> nrm = safe_div(T(1), dist) * dvec;
     T delta = ri + rj - dist;
     if (!(delta > L.cut)) {  // not active: every output of the reference is masked to zero
       store(xi + 3 * k, V3<T>{0, 0, 0});
@@ -215,8 +222,8 @@ Sums<T> eval_contacts(int64_t n, int64_t np, const T* pos, const T* vel, const T
     touch[k] = o.touching;
     V3<T> nxf = cross(nrm, o.f_t);
     T wi_occ = occ[i], wj_occ = occ[j], wij = wi_occ * wj_occ;
-    T* Fi = F + 15 * i;
-    T* Fj = F + 15 * j;
+    T* Fi = F + stride * i;
+    T* Fj = F + stride * j;
     add(Fi + 0, wj_occ * o.f_el);
     add(Fi + 3, wj_occ * o.f_nd);
     add(Fi + 6, wj_occ * o.f_t);
@@ -244,7 +251,7 @@ Sums<T> eval_contacts(int64_t n, int64_t np, const T* pos, const T* vel, const T
     const T deltas[3] = {ri + rho - cav_r, ri - (x.z + half_depth), ri - (half_depth - x.z)};
     const V3<T> normals[3] = {n_m, {0, 0, 1}, {0, 0, -1}};
     Props<T> p{ri, m[i], in[i], par[kEpw], par[kGpw], par[kKtpw]};
-    T* Fi = F + 15 * i;
+    T* Fi = F + stride * i;
     T wocc = occ[i];
     for (int k = 0; k < 3; ++k) {
       if (!(deltas[k] > L.cut)) {  // not active (see the pair loop)
@@ -367,7 +374,7 @@ ffi::Error Block(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> a
       scal_b.element_count() != nb * kNScal || cnt_b.element_count() != nb * 2 ||
       occ_b.element_count() != nb * n || wxi_b.element_count() != nb * n * 9)
     return ffi::Error::InvalidArgument("gearpd block: inconsistent shapes");
-  std::vector<T> scratch(n * 15 + n * 21);
+  std::vector<T> scratch(n * 21);
 
   for (int64_t b = 0; b < nb; ++b) {
     T* pos = pos_r->typed_data() + b * n * 3;
@@ -403,15 +410,20 @@ ffi::Error Block(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> a
     const T g0 = par[kGravity], pitch = par[kPitch], angle = par[kAngle];
     Law<T> L{law, rolling != 0, T(eps_ov), T(eps_fr), par[kBeta], par[kMu], par[kMuRoll], dt,
            active_cut<T>(eps_ov)};
-    T* Fc = scratch.data();            // contact forces of the new instant (n, 15)
-    T* F1 = scratch.data() + n * 15;   // all forces of the new instant (n, 21)
+    T* F1 = scratch.data();  // all forces of the new instant (n, 21); swapped with F0 each step
+    T* const F_out = F0;
     std::vector<T> dx(n * 6);          // displacements and rotations of the step
+    std::vector<T> inv(2 * n);         // 1/m, 1/I
+    for (int64_t i = 0; i < n; ++i) {
+      inv[2 * i] = T(1) / m[i];
+      inv[2 * i + 1] = T(1) / in[i];
+    }
 
     for (int64_t k = 0; k < nk; ++k) {
       // 1-2. kick and drift
       for (int64_t i = 0; i < n; ++i) {
         const T* f = F0 + 21 * i;
-        const T im = T(1) / m[i], ii_ = T(1) / in[i];
+        const T im = inv[2 * i], ii_ = inv[2 * i + 1];
         for (int c = 0; c < 3; ++c) {
           T force = f[c] + f[3 + c] + f[6 + c] + f[15 + c];
           T torque = f[9 + c] + f[12 + c] + f[18 + c];
@@ -429,7 +441,7 @@ ffi::Error Block(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> a
 
       // 3. forces at the new instant
       Sums<T> s = eval_contacts<T>(n, np, pos, vel, w, r, m, in, occ, ii, ii + np, xi, touch,
-                                   wxi, wtouch, par, L, Fc);
+                                   wxi, wtouch, par, L, F1, 21);
       const T theta = kin[6 * k], omega = kin[6 * k + 1], alpha = kin[6 * k + 2];
       const V3<T> acc{kin[6 * k + 3], kin[6 * k + 4], kin[6 * k + 5]};
       const T base = acc.y + pitch * alpha;
@@ -454,7 +466,6 @@ ffi::Error Block(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> a
           ay = -g0 + w2 * ry;
         }
         T* f1 = F1 + 21 * i;
-        std::copy_n(Fc + 15 * i, 15, f1);
         f1[15] = m[i] * (ax - hole.x);
         f1[16] = m[i] * (ay - hole.y);
         f1[17] = m[i] * (T(0) - hole.z);
@@ -466,7 +477,7 @@ ffi::Error Block(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> a
       // 4. kick; the carrier
       for (int64_t i = 0; i < n; ++i) {
         const T* f = F1 + 21 * i;
-        const T im = T(1) / m[i], ii_ = T(1) / in[i];
+        const T im = inv[2 * i], ii_ = inv[2 * i + 1];
         for (int c = 0; c < 3; ++c) {
           vel[3 * i + c] += half_dt * (f[c] + f[3 + c] + f[6 + c] + f[15 + c]) * im;
           w[3 * i + c] += half_dt * (f[9 + c] + f[12 + c] + f[18 + c]) * ii_;
@@ -511,8 +522,9 @@ ffi::Error Block(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> a
       sc[sMaxOv] = std::max(sc[sMaxOv], s.max_ov);
       sc[sUn] = s.u_n;
       sc[sUt] = s.u_t;
-      std::copy_n(F1, n * 21, F0);
+      std::swap(F0, F1);
     }
+    if (F0 != F_out) std::copy_n(F0, n * 21, F_out);
   }
   return ffi::Error::Success();
 }
