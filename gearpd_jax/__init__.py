@@ -110,6 +110,8 @@ from ._plot import (  # noqa: E402
     plot_particle_bed as plot_particle_bed,
     plot_particle_snapshots as plot_particle_snapshots,
     plot_search as plot_search,
+    plot_sweep_table as plot_sweep_table,
+    read_sweep_csv as read_sweep_csv,
 )
 from ._packing import particle_count as particle_count, random_packing as random_packing  # noqa: E402
 from ._torsional import (  # noqa: E402

@@ -632,6 +632,65 @@ def plot_dissipation_sweep(rows, *, x: str = "diameter_mm", by: str | None = Non
     return fig
 
 
+def read_sweep_csv(path) -> list[dict]:
+    """Rows of a ``gearpd sweep`` CSV with numbers parsed (``None`` for empty cells)."""
+    import csv
+
+    out = []
+    with open(path, newline="") as fh:
+        for row in csv.DictReader(fh):
+            parsed = {}
+            for k, v in row.items():
+                try:
+                    parsed[k] = float(v) if v not in ("", None) else None
+                except ValueError:
+                    parsed[k] = v
+            out.append(parsed)
+    return out
+
+
+def plot_sweep_table(rows, *, x: str = "diameter_mm", by: str | None = "load_class",
+                     paper: bool = True, title: str | None = None):
+    """Dissipation per mesh period from ``gearpd sweep`` rows (each row already an ensemble mean
+    with its standard error ``stderr_per_cycle_J``), one curve per ``by`` — the paper's Figs. 18
+    (``by="load_class"``) and 19 (``x="diameter_mm", by="rpm"``). Rows without a result
+    (infeasible designs) are left out.
+
+    Args:
+        rows: dicts with ``x``, ``by``, ``dissipated_per_cycle_J``, ``stderr_per_cycle_J``
+            (:func:`read_sweep_csv` of one or several CSVs).
+        x: abscissa key; by: curve key (None: one curve).
+        paper: shade the paper's optimum band (4–5 mm) when ``x`` is the diameter.
+    """
+    import matplotlib.pyplot as plt
+
+    from . import _paper
+
+    groups: dict = {}
+    for r in rows:
+        if r.get("dissipated_per_cycle_J") is None:
+            continue
+        groups.setdefault(None if by is None else r[by], []).append(r)
+    if not groups:
+        raise ValueError("rows: no row with a dissipation result")
+    fig, ax = plt.subplots(figsize=(6.4, 4.2), constrained_layout=True)
+    for i, g in enumerate(sorted(groups, key=lambda v: (v is None, v))):
+        rs = sorted(groups[g], key=lambda r: r[x])
+        ax.errorbar([r[x] for r in rs], [r["dissipated_per_cycle_J"] for r in rs],
+                    yerr=[r.get("stderr_per_cycle_J") or 0.0 for r in rs], fmt="o-",
+                    color=f"C{i % 10}", capsize=3,
+                    label=_group_label(by, int(g) if by == "load_class" else g))
+    if paper and x == "diameter_mm":
+        lo, hi = _paper.DEM_OPTIMUM_DIAMETER_MM
+        ax.axvspan(lo, hi, color="C3", alpha=0.1, label="paper's optimum (4–5 mm)")
+    ax.set(xlabel=_label(x), ylabel="dissipated energy per mesh period (J)",
+           title=title or f"dissipation vs {_label(x).split(' (')[0]}")
+    ax.grid(alpha=0.3)
+    if by is not None or paper:
+        ax.legend(fontsize=7)
+    return fig
+
+
 def plot_dissipation_split(rows, *, x: str = "diameter_mm"):
     """The dissipation split into normal damping, tangential damping and sliding, and rolling
     friction: (a) stacked ensemble means (J), (b) the shares of the total.

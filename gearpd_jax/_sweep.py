@@ -17,6 +17,11 @@ place (e.g. ψ = 0.6 of 6–9 mm spheres in a 15 mm hole) is capped at the count
 ``n_particles`` is the capped count, ``n_requested`` what ψ asked for, ``status = capped: …``. A
 case that cannot be evaluated at all is written with NaN energies and ``status = infeasible: …``
 (and not retried).
+
+No silent loss: a batch whose run health flags trip (pair-list overflow, skin violation or
+non-finite energies in any member) is re-run once with twice the pair head-room and half the
+pair-list cadence; if it trips again its rows are written with ``status = failed: …`` and the
+sweep goes on with the next diameter (a rerun of the sweep retries them).
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ import os
 import sys
 import time
 
-from ._batch import evaluate_speeds, speed_settings
+from ._batch import evaluate_speeds, prepare_speeds, speed_settings
 from ._design import DesignSpec, evaluate_design, validate_design
 
 COLUMNS = ("rpm", "diameter_mm", "fill", "restitution", "load_class", "excitation", "holes",
@@ -60,6 +65,8 @@ def read_done(path) -> set:
         for row in csv.DictReader(fh):
             try:
                 float(row["dissipated_J"])
+                if str(row.get("status", "")).startswith("failed"):
+                    continue  # health flags tripped twice: a rerun tries again
                 done.add(_key(row))
             except (KeyError, TypeError, ValueError):
                 continue
@@ -86,9 +93,9 @@ def _result_row(row, ev, k=None, wall=0.0, dt=""):
                 n_requested=getattr(ev_k, "n_requested", ""), dt_s=dt)
 
 
-def _failed_row(row, e, wall):
+def _failed_row(row, e, wall, kind="infeasible"):
     return dict(row, dissipated_J="nan", dissipated_per_cycle_J="nan", stderr_per_cycle_J="nan",
-                n_particles="", n_slots="", wall_time_s=wall, status=f"infeasible: {e}",
+                n_particles="", n_slots="", wall_time_s=wall, status=f"{kind}: {e}",
                 n_requested="", dt_s="")
 
 
@@ -172,13 +179,28 @@ def sweep(out_path, rpms, diameters_mm, *, fill=0.6, restitution=0.7, load_class
                     bar.set_postfix(d=f"{d:g} mm", speeds=len(todo))
                 t0 = time.perf_counter()
                 spec = specs[todo[0]["rpm"]]
+                speeds = [row["rpm"] for row in todo]
                 try:
                     settings = speed_settings(spec, rpms, (d, fill, restitution))
-                    ev = evaluate_speeds(spec, [row["rpm"] for row in todo], d, fill, restitution,
-                                         settings=settings, devices=devices)
+                    try:
+                        ev = evaluate_speeds(spec, speeds, d, fill, restitution,
+                                             settings=settings, devices=devices)
+                    except FloatingPointError as e:  # documented re-run, then give up loudly
+                        log(f"d={d:g} mm: {e}; re-running with 2x pair head-room and half the "
+                            f"cadence")
+                        retry = dict(settings, rebuild_every=max(1, settings["rebuild_every"] // 2))
+                        sb = prepare_speeds(spec, speeds, [(d, fill, restitution)], settings=retry,
+                                            extra_capacity=8)
+                        ev = evaluate_speeds(spec, speeds, d, fill, restitution, settings=retry,
+                                             devices=devices, batch=sb)
                 except ValueError as e:  # the design cannot be set up (e.g. no sphere fits)
                     log(f"d={d:g} mm skipped: {e}")
                     emit([_failed_row(row, e, time.perf_counter() - t0) for row in todo])
+                    continue
+                except FloatingPointError as e:
+                    log(f"d={d:g} mm failed after the re-run: {e}")
+                    emit([_failed_row(row, e, time.perf_counter() - t0, "failed")
+                          for row in todo])
                     continue
                 wall = (time.perf_counter() - t0) / len(todo)
                 emit([_result_row(row, ev, k, wall) for k, row in enumerate(todo)])

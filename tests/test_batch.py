@@ -172,3 +172,33 @@ def test_batched_sweep_appends_per_batch_and_resumes(monkeypatch, tmp_path):
     sweep_mod.sweep(str(out), [200, 400, 600, 800], [3, 5], **kw)
     assert calls[2:] == [(3.0, (800.0,)), (5.0, (800.0,))]
     assert len(_rows(out)) == 8
+
+
+def test_sweep_reruns_a_tripped_batch_then_records_it_as_failed(monkeypatch, tmp_path):
+    """Health flags trip: one re-run with more head-room and half the cadence; tripping again
+    writes 'failed' rows, the sweep goes on, and a rerun of the sweep retries only those."""
+    calls = []
+
+    def fake(spec, rpms, d, f, e, **kw):
+        calls.append((d, kw["settings"]["rebuild_every"], kw.get("batch") is not None))
+        if d == 3.0 and not getattr(fake, "healed", False):
+            raise FloatingPointError("speed batch: pair-list overflow")
+        r = np.asarray(rpms, float)
+        per_seed = np.stack([r * d * 1e-5] * 2, axis=1)
+        return B.SpeedEvaluation(r, (d, f, e), r * d * 1e-6, r * 1e-9, r * d * 1e-5, per_seed,
+                                 None, None, (), 7.0, 7.0, False, 8, kw["settings"]["dt"], 20,
+                                 0.5, len(r) * 2, 1, 2)
+
+    monkeypatch.setattr(sweep_mod, "evaluate_speeds", fake)
+    monkeypatch.setattr(sweep_mod, "prepare_speeds", lambda *a, **k: ("batch", k["extra_capacity"]))
+    out = tmp_path / "s.csv"
+    kw = {"progress": False, "log": lambda m: None, "excitation": "sine"}
+    sweep_mod.sweep(str(out), [600], [3, 4], **kw)
+    cadence = calls[0][1]
+    assert calls[:2] == [(3.0, cadence, False), (3.0, max(1, cadence // 2), True)]
+    rows = _rows(out)
+    assert [r["status"].split(":")[0] for r in rows] == ["failed", "ok"]
+    fake.healed = True
+    sweep_mod.sweep(str(out), [600], [3, 4], **kw)
+    assert calls[-1][0] == 3.0 and len(calls) == 4  # only the failed diameter again
+    assert [r["status"].split(":")[0] for r in _rows(out)] == ["failed", "ok", "ok"]

@@ -279,3 +279,23 @@ def test_plot_search_draws_the_curve_and_the_iterates():
     whole = [ln for ln in ax.get_lines() if list(ln.get_xdata()) == [1.0, 2.0]]
     assert whole and list(whole[0].get_ydata()) == [1.0, 3.5]
     assert [p.get_height() for p in axc.patches] == [7.0, 3.0]
+
+
+def test_sweep_table_reads_the_csv_and_draws_one_curve_per_class(tmp_path):
+    path = tmp_path / "s.csv"
+    lines = ["rpm,diameter_mm,load_class,dissipated_per_cycle_J,stderr_per_cycle_J,status"]
+    for lc in (1, 4):
+        for d in (1, 2, 3):
+            lines.append(f"600,{d},{lc},{lc * d * 1e-4},{1e-5},ok")
+    lines.append("600,9,4,,,infeasible")
+    path.write_text("\n".join(lines) + "\n")
+    rows = gp.read_sweep_csv(path)
+    assert rows[-1]["dissipated_per_cycle_J"] is None and rows[0]["rpm"] == 600.0
+    fig = gp.plot_sweep_table(rows, x="diameter_mm", by="load_class")
+    ax = fig.axes[0]
+    curves = [c.lines[0] for c in ax.containers]  # one errorbar container per curve
+    assert len(curves) == 2 and all(len(c.get_xdata()) == 3 for c in curves)  # 9 mm left out
+    np.testing.assert_allclose(np.asarray(curves[1].get_ydata(), float), [4e-4, 8e-4, 12e-4])
+    assert "load class 4" in [t.get_text() for t in ax.get_legend().get_texts()]
+    with pytest.raises(ValueError, match="rows"):
+        gp.plot_sweep_table(rows[-1:])

@@ -1,0 +1,76 @@
+"""The design study of issue 6 (paper Figs. 18–19), timed end to end in one process.
+
+Diameters 1–9 mm × load classes 1–7 at 600 rpm, and × 200–1200 rpm at load class 4, with the
+library's default sweep ensemble (``gearpd sweep`` defaults: 2 seeds, 1 hole, ψ 0.6, e 0.7,
+5 ms settling + 10 ms measured, gear excitation, 15 × 30 mm hole): 108 cases. It runs
+``gearpd_jax._sweep.sweep`` (what ``gearpd sweep`` runs) for the speed sweep at class 4 and for
+classes 1–3, 5–7 at 600 rpm (600 rpm at class 4 is in the speed sweep), with the batch sharded
+over ``--devices`` host devices (``XLA_FLAGS=--xla_force_host_platform_device_count``; one per
+core), and writes the CSVs and ``benchmarks/results/study.json`` (wall time per part, total).
+Resumable (the CSVs are): a rerun computes only what is missing.
+
+    python benchmarks/study.py [--devices 2] [--out-dir benchmarks/results/study]
+                               [--seeds 2] [--settle 0.005] [--duration 0.01] [--diameters-mm 1:9:1]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+
+
+def main():
+    here = os.path.dirname(os.path.abspath(__file__))
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--devices", type=int, default=os.cpu_count() or 1,
+                    help="host devices to shard each batch over (default: one per core)")
+    ap.add_argument("--out-dir", default=os.path.join(here, "results", "study"))
+    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--settle", type=float, default=0.005)
+    ap.add_argument("--duration", type=float, default=0.01)
+    ap.add_argument("--diameters-mm", default="1:9:1")
+    ap.add_argument("--load-classes", default="1,2,3,5,6,7")
+    ap.add_argument("--rpms", default="200:1200:200")
+    a = ap.parse_args()
+    if a.devices > 1:
+        flags = os.environ.get("XLA_FLAGS", "")
+        os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={a.devices}".strip()
+    t_start = time.perf_counter()
+    import jax
+
+    from gearpd_jax import _native
+    from gearpd_jax._sweep import sweep
+    from optimize._cli import parse_range
+
+    os.makedirs(a.out_dir, exist_ok=True)
+    ds = parse_range(a.diameters_mm, "--diameters-mm")
+    parts = [("rpm_sweep_lc4", parse_range(a.rpms, "--rpms"), 4)]
+    parts += [(f"lc{int(lc)}_600rpm", [600.0], int(lc)) for lc in parse_range(a.load_classes, "--load-classes")]
+    meta = {"date": time.strftime("%Y-%m-%d %H:%M"), "machine": platform.platform(),
+            "cpus": os.cpu_count(), "devices": len(jax.devices()), "jax": jax.__version__,
+            "native_kernel": _native.available(), "seeds": a.seeds, "settle_s": a.settle,
+            "duration_s": a.duration, "diameters_mm": ds, "load_average_start": os.getloadavg()[0]}
+    timings = []
+    for name, rpms, lc in parts:
+        t0 = time.perf_counter()
+        c0 = time.process_time()
+        rows = sweep(os.path.join(a.out_dir, f"{name}.csv"), rpms, ds, load_class=lc,
+                     excitation="gear", seeds=a.seeds, settle=a.settle, duration=a.duration)
+        timings.append({"part": name, "cases": len(rows), "wall_s": time.perf_counter() - t0,
+                        "cpu_s": time.process_time() - c0, "load_average": os.getloadavg()[0]})
+        print(json.dumps(timings[-1]), flush=True)
+    total = time.perf_counter() - t_start
+    out = {"meta": meta, "parts": timings, "total_wall_s": total,
+           "cases": sum(t["cases"] for t in timings)}
+    with open(os.path.join(here, "results", "study.json"), "w") as fh:
+        json.dump(out, fh, indent=2)
+    print(f"study: {out['cases']} cases in {total / 60:.1f} min wall "
+          f"({len(jax.devices())} devices)", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()
