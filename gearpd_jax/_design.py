@@ -381,7 +381,7 @@ def measure_member(model, s, n_blocks: int, checkpoint: bool = True) -> tuple:
     s, rec = run_blocks(model, s, n_blocks, checkpoint)
     per_block = rec.dissip_normal + rec.dissip_tangential + rec.dissip_rolling
     led = s.ledger
-    bad = led.overflow | led.skin_violation | ~jnp.isfinite(led.dissipated)
+    bad = health_code(led)
     return s, MemberResult(led.dissipated, per_block, bad)
 
 
@@ -396,7 +396,7 @@ def ensemble_dissipation(prep: Prepared, x, checkpoint: bool = True):
     """Per-seed dissipation summed over holes (S,), J, and a bad flag (S,); vmapped (pure)."""
     def per_seed(pos):
         res = jax.vmap(lambda a: member_dissipation(prep, x, pos, a, checkpoint))(prep.angles)
-        return jnp.sum(res.dissipated), jnp.any(res.bad)
+        return jnp.sum(res.dissipated), jnp.max(res.bad)
 
     return jax.vmap(per_seed)(prep.pos)
 
@@ -448,11 +448,56 @@ def jitted_ensemble(prep: Prepared):
     return _JIT[key]
 
 
+_HEALTH = ((1, "pair-list overflow"), (2, "skin violation"), (4, "non-finite energies"))
+
+
+def health_code(led):
+    """Run-health flags of a ledger as one int32: 1 pair-list overflow, 2 skin violation (a
+    particle moved more than half the skin between rebuilds), 4 non-finite dissipation; several
+    members combine with ``jnp.max`` (any flag set stays non-zero) and are decoded per member by
+    :func:`check_bad`."""
+    return (led.overflow.astype(jnp.int32) + 2 * led.skin_violation.astype(jnp.int32)
+            + 4 * (~jnp.isfinite(led.dissipated)).astype(jnp.int32))
+
+
 def check_bad(bad, what="design evaluation"):
-    if bool(np.any(np.asarray(bad))):
+    """Raise ``FloatingPointError`` naming the tripped flags (any member's ``bad`` non-zero)."""
+    codes = np.asarray(bad).astype(np.int64).ravel()
+    if codes.any():
+        mask = int(np.bitwise_or.reduce(codes))
+        names = [name for bit, name in _HEALTH if mask & bit] or ["unknown flag"]
         raise FloatingPointError(
-            f"{what}: pair-list overflow, skin violation or non-finite energies in at least one "
-            "member; raise extra_capacity or lower dt")
+            f"{what}: {', '.join(names)} in {int(np.count_nonzero(codes))} of {codes.size} "
+            "member(s); raise extra_capacity (overflow) or lower dt / rebuild_every (skin)")
+
+
+def rerun_settings(prep: Prepared) -> dict:
+    """The documented re-run after a tripped health flag: twice the pair head-room, half the
+    pair-list cadence (same dt, so the same physics)."""
+    return {"extra_capacity": 8, "rebuild_every": max(1, prep.model.rebuild_every // 2),
+            "dt": float(prep.model.dt)}
+
+
+def run_stencil(spec: DesignSpec, designs, n_slots=None, prep: Prepared | None = None,
+                what="design evaluation"):
+    """Per-seed totals of each design of a stencil with one slot set and common packings:
+    ``(prep, [tot (S,), …])``. A tripped health flag (pair-list overflow, skin violation,
+    non-finite energy) re-runs the stencil once with :func:`rerun_settings`; tripping again raises
+    ``FloatingPointError`` naming the flags — never a silently wrong number."""
+    prep = prep if prep is not None else prepare(spec, designs, n_slots=n_slots)
+    for attempt in (0, 1):
+        fn = jitted_ensemble(prep)
+        outs = [fn(prep, jnp.asarray(d, float)) for d in designs]
+        bad = np.stack([np.asarray(b) for _, b in outs])
+        try:
+            check_bad(bad, what)
+        except FloatingPointError:
+            if attempt:
+                raise
+            prep = prepare(spec, designs, n_slots=prep.model.n, **rerun_settings(prep))
+            continue
+        return prep, [np.asarray(t) for t, _ in outs]
+    raise AssertionError("unreachable")
 
 
 def counts(prep: Prepared, diameter_mm, fill) -> tuple[float, float, bool]:
@@ -466,9 +511,7 @@ def evaluate_design(spec: DesignSpec, diameter_mm, fill, restitution, friction=N
                     prep: Prepared | None = None) -> Evaluation:
     """Ensemble objective of one design (host side: prepares, runs the vmapped ensemble)."""
     x = (diameter_mm, fill, restitution) + (() if friction is None else (friction,))
-    prep = prep if prep is not None else prepare(spec, [x])
-    tot, bad = jitted_ensemble(prep)(prep, jnp.asarray(x, float))
-    check_bad(bad)
+    prep, (tot,) = run_stencil(spec, [x], prep=prep)
     tot = np.asarray(tot)
     n_eff, n_req, capped = counts(prep, diameter_mm, fill)
     mean = float(tot.mean())

@@ -46,6 +46,7 @@ from ._design import (
     measure_member,
     per_cycle,
     prepare,
+    run_stencil,
     settle_member,
 )
 
@@ -87,7 +88,7 @@ def _scale(name):
 def mean_objective(prep: Prepared, x, checkpoint: bool = True):
     """Ensemble-mean dissipation per mesh cycle of design ``x`` (pure, differentiable)."""
     tot, bad = ensemble_dissipation(prep, x, checkpoint)
-    return per_cycle(prep, jnp.mean(tot)), (tot, jnp.any(bad))
+    return per_cycle(prep, jnp.mean(tot)), (tot, jnp.max(bad))
 
 
 _FWD_TIME = {}
@@ -135,13 +136,7 @@ def _autodiff(spec, x, vary, mode, prep=None):
 
 def _stencil_eval(spec, designs, n_slots=None):
     """Per-seed totals (P, S) of a stencil of designs with one slot set and common packings."""
-    prep = prepare(spec, designs, n_slots=n_slots)
-    fn = jitted_ensemble(prep)
-    out = []
-    for d in designs:
-        tot, bad = fn(prep, jnp.asarray(d, float))
-        check_bad(bad, "finite-difference stencil")
-        out.append(np.asarray(tot))
+    prep, out = run_stencil(spec, designs, n_slots=n_slots, what="finite-difference stencil")
     return prep, np.stack(out)
 
 

@@ -108,3 +108,38 @@ def test_ensemble_objective_continuous_in_fill_across_an_integer():
     np.testing.assert_allclose(vals[1], vals[0], rtol=1e-3)
     np.testing.assert_allclose(vals[2], vals[0], rtol=1e-3)
     assert np.max(np.abs(vals[3] - vals[0])) > np.max(np.abs(vals[2] - vals[0]))
+
+
+def test_a_tripped_stencil_is_rerun_once_then_raises_naming_the_flag(monkeypatch):
+    """No silent loss: skin violation -> one re-run with half the cadence and more head-room;
+    a second trip raises FloatingPointError naming the flag."""
+    import types
+
+    import numpy as np
+
+    from gearpd_jax import _design as D
+
+    calls = []
+
+    def fake_prepare(spec, designs, n_slots=None, **kw):
+        calls.append(kw)
+        model = types.SimpleNamespace(rebuild_every=kw.get("rebuild_every") or 40, dt=1e-7, n=12)
+        return types.SimpleNamespace(model=model, attempt=len(calls))
+
+    def fake_jit(prep):
+        def fn(p, x):  # first preparation: member 1 tripped the skin check
+            bad = np.array([0, 2]) if p.attempt == 1 or fake_jit.always else np.array([0, 0])
+            return np.array([1.0, 2.0]), bad
+        return fn
+
+    fake_jit.always = False
+    monkeypatch.setattr(D, "prepare", fake_prepare)
+    monkeypatch.setattr(D, "jitted_ensemble", fake_jit)
+    prep, out = D.run_stencil(None, [(4.0, 0.6, 0.7)])
+    assert [c.get("rebuild_every") for c in calls] == [None, 20] and calls[1]["extra_capacity"] == 8
+    assert prep.attempt == 2 and np.allclose(out[0], [1.0, 2.0])
+    fake_jit.always = True
+    calls.clear()
+    with pytest.raises(FloatingPointError, match="skin violation in 1 of 2"):
+        D.run_stencil(None, [(4.0, 0.6, 0.7)])
+    assert len(calls) == 2
