@@ -179,7 +179,7 @@ def _ffi(law, dtype, arrays):
     sd = jax.ShapeDtypeStruct
     res = (sd((n, 15), dtype), sd((p, 3), dtype), sd((p,), bool), sd((n, 3, 3), dtype),
            sd((n, 3), bool), sd((4,), dtype), sd((2,), jnp.int32))
-    call = jax.ffi.ffi_call(_native.TARGETS[jnp.dtype(dtype).name], res,
+    call = jax.ffi.ffi_call(_native.target("Contacts", dtype), res,
                             vmap_method="broadcast_all")
     return call(*arrays, law=np.int32(_LAW_IDS[type(law)]), rolling=np.int32(bool(law.rolling)),
                 eps_overlap=np.float64(law.overlap_smoothing),

@@ -26,7 +26,6 @@ from ._carrier import CarrierState
 from ._forces import PARAMS, _LAW_IDS, _param_values, native_supports
 from ._ledger import Ledger
 
-BLOCK_TARGETS = {"float64": "gearpd_block_f64", "float32": "gearpd_block_f32"}
 _FRAMES = {"full": 0, "paper": 1}
 
 
@@ -75,7 +74,7 @@ def _call(model, s):
     res = (sd((n, 3), dtype), sd((n, 3), dtype), sd((n, 3), dtype), sd((n, 21), dtype),
            sd((npair, 3), dtype), sd((npair,), bool), sd((n,), dtype), sd((n, 3, 3), dtype),
            sd((n, 3), bool), sd((12,), dtype), sd((2,), jnp.int32))
-    call = jax.ffi.ffi_call(BLOCK_TARGETS[jnp.dtype(dtype).name], res, vmap_method="broadcast_all")
+    call = jax.ffi.ffi_call(_native.target("Block", dtype), res, vmap_method="broadcast_all")
     law = model.law
     out = call(s.pos, s.vel, s.angvel, forces, model.radius.astype(dtype),
                model.mass.astype(dtype), model.inertia.astype(dtype), occ,

@@ -136,12 +136,12 @@ def rebuild(ps: PairState, shifted_pos, skin) -> tuple[PairState, Array, Array]:
 def rebuild_native(ps: PairState, pos, skin, cutoff) -> tuple[PairState, Array, Array]:
     """:func:`rebuild` by the native cell list (CPU). Positions in any frame (only distances
     count). The jax-md state ``nbrs`` is left as it is (it is only read by :func:`rebuild`)."""
-    n = pos.shape[0]
     p = ps.key.shape[0]
     pos = jax.lax.stop_gradient(pos)
     sd = jax.ShapeDtypeStruct
-    name = {"float64": "gearpd_rebuild_f64", "float32": "gearpd_rebuild_f32"}[pos.dtype.name]
-    call = jax.ffi.ffi_call(name, (sd((2, p), jnp.int32), sd((p,), jnp.int32),
+    from . import _native
+
+    call = jax.ffi.ffi_call(_native.target("Rebuild", pos.dtype), (sd((2, p), jnp.int32), sd((p,), jnp.int32),
                                    sd((p,), jnp.int32), sd((), bool)),
                             vmap_method="broadcast_all")
     idx, key, src, overflow = call(pos, ps.key.astype(jnp.int32),

@@ -25,7 +25,17 @@ import warnings
 
 _SRC = os.path.join(os.path.dirname(__file__), "contacts.cc")
 _FLAGS = ["-O3", "-march=native", "-std=c++17", "-shared", "-fPIC", "-w"]
-TARGETS = {"float64": "gearpd_contacts_f64", "float32": "gearpd_contacts_f32"}
+KERNELS = ("Contacts", "Block", "Rebuild")  # handler symbols Gearpd<Kernel>F64 / F32
+
+
+def target(kernel: str, dtype) -> str:
+    """The registered FFI target name of ``kernel`` (one of :data:`KERNELS`) for ``dtype``."""
+    import numpy as np
+
+    bits = {"float64": "64", "float32": "32"}[np.dtype(dtype).name]
+    return f"gearpd_{kernel.lower()}_f{bits}"
+
+
 _STATE: dict = {}
 
 
@@ -98,13 +108,9 @@ def available() -> bool:
 
         try:
             lib = ctypes.cdll.LoadLibrary(path)
-            jax.ffi.register_ffi_target(TARGETS["float64"], jax.ffi.pycapsule(lib.GearpdContactsF64),
-                                        platform="cpu")
-            jax.ffi.register_ffi_target(TARGETS["float32"], jax.ffi.pycapsule(lib.GearpdContactsF32),
-                                        platform="cpu")
-            for name in ("Block", "Rebuild"):
-                for bits in ("64", "32"):
-                    jax.ffi.register_ffi_target(f"gearpd_{name.lower()}_f{bits}",
+            for name in KERNELS:
+                for dtype, bits in (("float64", "64"), ("float32", "32")):
+                    jax.ffi.register_ffi_target(target(name, dtype),
                                                 jax.ffi.pycapsule(getattr(lib, f"Gearpd{name}F{bits}")),
                                                 platform="cpu")
             _STATE["lib"] = lib

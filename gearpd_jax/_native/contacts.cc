@@ -493,7 +493,7 @@ ffi::Error Block(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> a
       }
 
       // the ledger: trapezoidal works of each force category over the step
-      T w_el = 0, w_nd = 0, w_t = 0, w_roll = 0, w_body = 0;
+      T w_nd = 0, w_t = 0, w_roll = 0, w_body = 0;
       for (int64_t i = 0; i < n; ++i) {
         const T* a = F0 + 21 * i;
         const T* c = F1 + 21 * i;
@@ -511,7 +511,6 @@ ffi::Error Block(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> a
         w_roll += wt * roll;
         w_body += wt * body;
       }
-      (void)w_el;
       sc[sDn] -= T(0.5) * w_nd;
       sc[sDt] -= T(0.5) * w_t + (s.u_t - sc[sUt]);
       sc[sDr] -= T(0.5) * w_roll;
