@@ -185,9 +185,11 @@ def shifted(model: Model, pos):
 def rebuild_pairs(model: Model, s: State) -> State:
     """Forced pair-list rebuild inside jit; raises the sticky overflow / skin flags."""
     if block_supported(model):
-        pairs, overflow, violated = _pairs.rebuild_native(s.pairs, s.pos, model.skin, model.cutoff)
+        pairs, overflow, violated = _pairs.rebuild_native(s.pairs, s.pos, model.skin, model.cutoff,
+                                                          model.occupancy)
     else:
-        pairs, overflow, violated = _pairs.rebuild(s.pairs, shifted(model, s.pos), model.skin)
+        pairs, overflow, violated = _pairs.rebuild(s.pairs, shifted(model, s.pos), model.skin,
+                                                   model.occupancy)
     led = eqx.tree_at(lambda l: (l.overflow, l.skin_violation), s.ledger,
                       (s.ledger.overflow | overflow, s.ledger.skin_violation | violated))
     return eqx.tree_at(lambda st: (st.pairs, st.ledger), s, (pairs, led))

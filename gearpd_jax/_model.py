@@ -44,7 +44,8 @@ class Model(eqx.Module):
             energy ledger, the stored contact energies, the kinetic energy, the carrier's
             reaction and the collision counts weight slot i by w_i (pairs by w_i w_j). With
             weights in {0, 1} the whole particles' dynamics and every ledger entry are exactly
-            those of the model without the zero-weight slots.
+            those of the model without the zero-weight slots. The pair-list skin check skips
+            zero-weight slots (they cannot affect anything, see ``_pairs.skin_violated``).
         law: contact law (static: its smoothing scales select compiled code).
         frame: ``"full"`` or ``"paper"`` (see :mod:`gearpd_jax._frame`).
         skin: pair-list skin, m; cutoff = 2 r_max + skin.

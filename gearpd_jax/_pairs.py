@@ -118,7 +118,17 @@ def allocate(shifted_pos, box, cutoff, capacity_multiplier=1.25, extra_capacity=
     return PairState(idx, key, xi, touching, nbrs, jnp.zeros((n,), dtype))
 
 
-def rebuild(ps: PairState, shifted_pos, skin) -> tuple[PairState, Array, Array]:
+def skin_violated(ps: PairState, skin, weights=None):
+    """Whether a particle travelled more than ``skin / 2`` since the last rebuild. With slot
+    ``weights`` (the design relaxation) slots of weight 0 are not checked: every force they exert
+    and every ledger term they enter is multiplied by their weight, so a contact of theirs that
+    the list misses changes nothing (measured: such a ghost, shoved by whole spheres it cannot
+    push back, reached 3 m/s and tripped the check in a settled 4.7 mm bed)."""
+    path = ps.path if weights is None else jnp.where(weights > 0, ps.path, 0.0)
+    return jnp.max(path, initial=0.0) > 0.5 * skin
+
+
+def rebuild(ps: PairState, shifted_pos, skin, weights=None) -> tuple[PairState, Array, Array]:
     """Rebuild inside jit (forced, whatever the displacement). Returns (state, overflow, violated)."""
     n = shifted_pos.shape[0]
     pos = jax.lax.stop_gradient(shifted_pos)
@@ -128,12 +138,12 @@ def rebuild(ps: PairState, shifted_pos, skin) -> tuple[PairState, Array, Array]:
     nbrs = nbrs.update(pos)
     idx, key = _sorted_pairs(nbrs.idx, n)
     xi, touching = _carry_history(ps, key)
-    violated = jnp.max(ps.path, initial=0.0) > 0.5 * skin
+    violated = skin_violated(ps, skin, weights)
     new = PairState(idx, key, xi, touching, nbrs, jnp.zeros_like(ps.path))
     return new, nbrs.did_buffer_overflow.astype(bool), violated
 
 
-def rebuild_native(ps: PairState, pos, skin, cutoff) -> tuple[PairState, Array, Array]:
+def rebuild_native(ps: PairState, pos, skin, cutoff, weights=None) -> tuple[PairState, Array, Array]:
     """:func:`rebuild` by the native cell list (CPU). Positions in any frame (only distances
     count). The jax-md state ``nbrs`` is left as it is (it is only read by :func:`rebuild`)."""
     p = ps.key.shape[0]
@@ -150,7 +160,7 @@ def rebuild_native(ps: PairState, pos, skin, cutoff) -> tuple[PairState, Array, 
     srcc = jnp.maximum(src, 0)
     xi = jnp.where(found[:, None], ps.xi[srcc], 0.0)
     touching = jnp.where(found, ps.touching[srcc], False)
-    violated = jnp.max(ps.path, initial=0.0) > 0.5 * skin
+    violated = skin_violated(ps, skin, weights)
     new = PairState(idx.astype(ps.idx.dtype), key.astype(ps.key.dtype), xi, touching, ps.nbrs,
                     jnp.zeros_like(ps.path))
     return new, overflow, violated

@@ -130,3 +130,20 @@ def test_native_rebuild_equals_jax_md(d, depth):
                         (ps.key[: model.n], ps.xi[: model.n], ps.touching[: model.n]))
     _, o_small, _ = _pairs.rebuild_native(small, moved, model.skin, model.cutoff)
     assert bool(o_small)
+
+
+def test_skin_check_ignores_zero_weight_slots():
+    """A ghost slot (w = 0) may outrun the skin: it exerts nothing, so it trips nothing; a slot
+    of any positive weight still does."""
+    from gearpd_jax import _pairs
+
+    cfg = gp.SimulationConfig(diameter_mm=2.0, hole_depth_mm=6.0, fill=0.6, excitation="sine")
+    model, pos, _ = gp.build(cfg)
+    ps = gp.allocate_pairs(model, pos)
+    path = jnp.zeros(model.n).at[3].set(model.skin)  # slot 3 moved a whole skin
+    ps = eqx.tree_at(lambda q: q.path, ps, path)
+    w = jnp.ones(model.n).at[3].set(0.0)
+    for rebuild in (lambda q, wt: _pairs.rebuild_native(q, pos, model.skin, model.cutoff, wt),
+                    lambda q, wt: _pairs.rebuild(q, pos + model.origin_shift, model.skin, wt)):
+        assert bool(rebuild(ps, None)[2]) and bool(rebuild(ps, w.at[3].set(0.01))[2])
+        assert not bool(rebuild(ps, w)[2])
