@@ -471,11 +471,19 @@ def check_bad(bad, what="design evaluation"):
             "member(s); raise extra_capacity (overflow) or lower dt / rebuild_every (skin)")
 
 
+RERUN_EXTRA_CAPACITY = 8  # twice prepare()'s default head-room
+
+
+def rerun_cadence(rebuild_every: int) -> int:
+    """Half the pair-list cadence, for the re-run after a tripped health flag."""
+    return max(1, int(rebuild_every) // 2)
+
+
 def rerun_settings(prep: Prepared) -> dict:
     """The documented re-run after a tripped health flag: twice the pair head-room, half the
-    pair-list cadence (same dt, so the same physics)."""
-    return {"extra_capacity": 8, "rebuild_every": max(1, prep.model.rebuild_every // 2),
-            "dt": float(prep.model.dt)}
+    pair-list cadence (same dt, so the same physics). The batched sweep uses the same two."""
+    return {"extra_capacity": RERUN_EXTRA_CAPACITY,
+            "rebuild_every": rerun_cadence(prep.model.rebuild_every), "dt": float(prep.model.dt)}
 
 
 def run_stencil(spec: DesignSpec, designs, n_slots=None, prep: Prepared | None = None,

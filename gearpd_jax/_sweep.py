@@ -33,7 +33,13 @@ import sys
 import time
 
 from ._batch import evaluate_speeds, prepare_speeds, speed_settings
-from ._design import DesignSpec, evaluate_design, validate_design
+from ._design import (
+    RERUN_EXTRA_CAPACITY,
+    DesignSpec,
+    evaluate_design,
+    rerun_cadence,
+    validate_design,
+)
 
 COLUMNS = ("rpm", "diameter_mm", "fill", "restitution", "load_class", "excitation", "holes",
            "seeds", "settle_s", "duration_s", "dissipated_J", "dissipated_per_cycle_J",
@@ -188,9 +194,9 @@ def sweep(out_path, rpms, diameters_mm, *, fill=0.6, restitution=0.7, load_class
                     except FloatingPointError as e:  # documented re-run, then give up loudly
                         log(f"d={d:g} mm: {e}; re-running with 2x pair head-room and half the "
                             f"cadence")
-                        retry = dict(settings, rebuild_every=max(1, settings["rebuild_every"] // 2))
+                        retry = dict(settings, rebuild_every=rerun_cadence(settings["rebuild_every"]))
                         sb = prepare_speeds(spec, speeds, [(d, fill, restitution)], settings=retry,
-                                            extra_capacity=8)
+                                            extra_capacity=RERUN_EXTRA_CAPACITY)
                         ev = evaluate_speeds(spec, speeds, d, fill, restitution, settings=retry,
                                              devices=devices, batch=sb)
                 except ValueError as e:  # the design cannot be set up (e.g. no sphere fits)
