@@ -13,10 +13,18 @@ windowed costs are measured wall-clock ratios).
 * ``fd`` — central finite differences of the ensemble mean with common random packings (the same
   seeds and initial positions on both sides, one slot set for the stencil); the standard error is
   that of the per-seed paired differences. Unbiased up to O(h²) for the ensemble-mean objective at
-  any horizon; costs 2 evaluations per variable.
+  any horizon; costs 2 evaluations per variable. Where ``x ± h`` would leave the design bounds
+  (an iterate on or within ``h`` of a bound) that variable's stencil is one-sided with the same
+  ``h``: forward ``(f(x+h) - f(x))/h`` at a lower bound, backward at an upper bound (O(h) bias,
+  1 evaluation instead of 2); :attr:`GradientEstimate.stencil` names the kind per variable.
 * ``spsa`` — simultaneous perturbation with Rademacher directions in value-scaled coordinates and
   common random packings: 2 evaluations per direction whatever the number of variables; the
-  standard error is over directions (and includes the cross-talk between variables).
+  standard error is over directions (and includes the cross-talk between variables). If a varied
+  variable is within ``c`` of a bound, its component of every direction points into the box and
+  every direction is a one-sided difference against ``f(x)`` (1 evaluation per direction);
+  ``stencil`` says ``forward``/``backward`` for the bounded variables and ``one-sided`` for the
+  others (their components stay random; the bounded ones' fixed signs no longer average their
+  cross-talk out).
 * ``windowed`` — windowed differentiation: the primal trajectory is run to K window starts; from
   each (held constant, ``stop_gradient``) the forward-mode derivative of the dissipation over a short
   window of W blocks is taken, averaged over windows and members, and scaled to the measurement
@@ -56,7 +64,10 @@ INDEX = {"diameter": 0, "fill": 1, "restitution": 2, "friction": 3}
 
 class GradientEstimate(NamedTuple):
     """``value`` (J per cycle), ``grad`` and ``stderr`` (k,) per varied variable in physical
-    units, ``cost`` in simulation-equivalents, ``estimator`` its name, ``vary`` the names."""
+    units, ``cost`` in simulation-equivalents, ``estimator`` its name, ``vary`` the names;
+    ``stencil`` (k,) the finite-difference kind per variable (``central``, ``forward``,
+    ``backward``, ``one-sided``; empty for the autodiff / windowed estimators) and
+    ``value_stderr`` the standard error of ``value`` over the ensemble (NaN where not known)."""
 
     value: float
     grad: np.ndarray
@@ -64,6 +75,8 @@ class GradientEstimate(NamedTuple):
     cost: float
     estimator: str
     vary: tuple
+    stencil: tuple = ()
+    value_stderr: float = float("nan")
 
 
 def _design_tuple(x):
@@ -117,14 +130,16 @@ def _autodiff(spec, x, vary, mode, prep=None):
     xv = x[idx]
     if mode == "reverse":
         fn = eqx.filter_jit(jax.value_and_grad(f, has_aux=True))
-        run = lambda: fn(xv)
     else:
         def fwd(xv):
             out, (tot, bad) = f(xv)
             jac = jax.jacfwd(lambda z: f(z)[0])(xv)
             return (out, (tot, bad)), jac
         fn = eqx.filter_jit(fwd)
-        run = lambda: fn(xv)
+
+    def run():
+        return fn(xv)
+
     jax.block_until_ready(run())  # compile
     t0 = time.perf_counter()
     (val, (_, bad)), g = jax.block_until_ready(run())
@@ -140,30 +155,55 @@ def _stencil_eval(spec, designs, n_slots=None):
     return prep, np.stack(out)
 
 
+def _side(x, h, name):
+    """``central`` if ``x ± h`` stays in the bounds of ``name``, else the one side that does."""
+    lo, hi = BOUNDS[name]
+    down, up = x - h >= lo, x + h <= hi
+    if down and up:
+        return "central"
+    if up:
+        return "forward"
+    if down:
+        return "backward"
+    raise ValueError(f"{name}: the finite-difference step {h:.3g} exceeds the bounds [{lo}, {hi}] "
+                     f"on both sides of {x}")
+
+
+def _se_mean(a):
+    a = np.asarray(a, float)
+    return float(a.std(ddof=1) / math.sqrt(len(a))) if len(a) > 1 else float("nan")
+
+
 def _fd(spec, x, vary, h_rel=0.01):
     x = _design_tuple(x)
     designs = [x]
-    steps = []
+    plan = []  # (h, kind, index of the + design or None, index of the - design or None)
     for v in vary:
         k = INDEX[v]
         h = h_rel * abs(x[k])
-        lo, hi = BOUNDS[v]
-        if x[k] - h < lo or x[k] + h > hi:
-            raise ValueError(f"{v}: the finite-difference stencil {x[k]}±{h:.3g} leaves the bounds")
-        for sgn in (1, -1):
-            d = list(x)
-            d[k] = x[k] + sgn * h
-            designs.append(tuple(d))
-        steps.append(h)
+        kind = _side(x[k], h, v)
+        idx = []
+        for sgn, ok in ((1, kind != "backward"), (-1, kind != "forward")):
+            if ok:
+                d = list(x)
+                d[k] = x[k] + sgn * h
+                designs.append(tuple(d))
+                idx.append(len(designs) - 1)
+            else:
+                idx.append(None)
+        plan.append((h, kind, idx[0], idx[1]))
     prep, tot = _stencil_eval(spec, designs)
-    tot = per_cycle(prep, tot)
+    tot = np.asarray(per_cycle(prep, tot))
     g, se = [], []
-    for i, h in enumerate(steps):
-        diff = (tot[1 + 2 * i] - tot[2 + 2 * i]) / (2 * h)
+    for h, kind, ip, im in plan:
+        plus = tot[ip] if ip is not None else tot[0]
+        minus = tot[im] if im is not None else tot[0]
+        diff = (plus - minus) / (h if kind != "central" else 2 * h)
         g.append(diff.mean())
-        se.append(diff.std(ddof=1) / math.sqrt(len(diff)) if len(diff) > 1 else np.nan)
+        se.append(_se_mean(diff))
     return GradientEstimate(float(tot[0].mean()), np.asarray(g), np.asarray(se),
-                            float(len(designs)), "fd", tuple(vary))
+                            float(len(designs)), "fd", tuple(vary),
+                            tuple(p[1] for p in plan), _se_mean(tot[0]))
 
 
 def _spsa(spec, x, vary, c_rel=0.01, directions=4, seed=0):
@@ -171,27 +211,34 @@ def _spsa(spec, x, vary, c_rel=0.01, directions=4, seed=0):
     rng = np.random.default_rng(seed)
     scale = np.asarray([abs(x[INDEX[v]]) for v in vary])
     deltas = rng.choice([-1.0, 1.0], size=(directions, len(vary)))
+    sides = [_side(x[INDEX[v]], c_rel * scale[i], v) for i, v in enumerate(vary)]
+    one_sided = any(s != "central" for s in sides)
+    if one_sided:  # components of bounded variables point into the box; + side only
+        for i, s in enumerate(sides):
+            if s != "central":
+                deltas[:, i] = 1.0 if s == "forward" else -1.0
     designs = [x]
     for dlt in deltas:
-        for sgn in (1, -1):
+        for sgn in ((1,) if one_sided else (1, -1)):
             d = list(x)
             for i, v in enumerate(vary):
                 d[INDEX[v]] = x[INDEX[v]] + sgn * c_rel * scale[i] * dlt[i]
-            for i, v in enumerate(vary):
-                lo, hi = BOUNDS[v]
-                if not lo <= d[INDEX[v]] <= hi:
-                    raise ValueError(f"{v}: the SPSA perturbation leaves the bounds; lower c_rel")
             designs.append(tuple(d))
     prep, tot = _stencil_eval(spec, designs)
-    tot = per_cycle(prep, tot).mean(axis=1)  # ensemble means, common packings
+    seeds_tot = np.asarray(per_cycle(prep, tot))
+    tot = seeds_tot.mean(axis=1)  # ensemble means, common packings
     samples = []
     for j, dlt in enumerate(deltas):
-        dd = (tot[1 + 2 * j] - tot[2 + 2 * j]) / (2 * c_rel)
+        if one_sided:
+            dd = (tot[1 + j] - tot[0]) / c_rel
+        else:
+            dd = (tot[1 + 2 * j] - tot[2 + 2 * j]) / (2 * c_rel)
         samples.append(dd / (dlt * scale))  # Rademacher: 1/Δ = Δ
     samples = np.asarray(samples)
     se = samples.std(axis=0, ddof=1) / math.sqrt(directions) if directions > 1 else np.full(len(vary), np.nan)
+    stencil = tuple(s if s != "central" else ("one-sided" if one_sided else "central") for s in sides)
     return GradientEstimate(float(tot[0]), samples.mean(axis=0), se, float(len(designs)), "spsa",
-                            tuple(vary))
+                            tuple(vary), stencil, _se_mean(seeds_tot[0]))
 
 
 def settled_states(prep: Prepared, x):
@@ -266,8 +313,8 @@ def estimate_gradient(name: str, spec: DesignSpec, x, vary=("diameter",), **opti
         x: the design (physical units).
         vary: names of the variables to differentiate.
         options: estimator options — ``fd``: ``h_rel`` (step relative to the value, default
-            0.01); ``spsa``: ``c_rel`` (relative, 0.01), ``directions``, ``seed``; ``windowed``: ``window_blocks``,
-            ``windows``; ``forward``/``reverse``: none.
+            0.01; one-sided at a bound); ``spsa``: ``c_rel`` (relative, 0.01), ``directions``,
+            ``seed``; ``windowed``: ``window_blocks``, ``windows``; ``forward``/``reverse``: none.
     """
     if name not in ESTIMATORS:
         raise ValueError(f"estimator: unknown estimator {name!r}; expected one of {ESTIMATORS}")

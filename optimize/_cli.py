@@ -57,14 +57,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fill", type=float, default=0.6, help="start / fixed filling rate")
     p.add_argument("--restitution", type=float, default=0.7, help="start / fixed restitution")
     p.add_argument("--friction", type=float, default=None, help="sliding friction (fixed unless varied)")
-    p.add_argument("--estimator", default="fd", help="fd, spsa, windowed, forward or reverse")
-    p.add_argument("--steps", type=int, default=12, help="Adam iterations per start")
-    p.add_argument("--starts", type=int, default=1, help="number of starts (multi-start)")
-    p.add_argument("--learning-rate", type=float, default=0.3, help="Adam step in the logistic coordinate")
-    p.add_argument("--seeds", type=int, default=4, help="ensemble size (packings)")
+    p.add_argument("--estimator", default="fd",
+                   help="fd, spsa, windowed, forward or reverse (default fd: central differences, "
+                        "one-sided with the same step at a bound)")
+    p.add_argument("--steps", type=int, default=12, help="Adam iterations per start (default 12)")
+    p.add_argument("--starts", type=int, default=1,
+                   help="number of starts (multi-start; the given start, then 20–80 %% of each "
+                        "varied range; default 1)")
+    p.add_argument("--transform", default="box", choices=("box", "logistic"),
+                   help="search coordinate: 'box' = each varied variable scaled to [0, 1] (0 = lower, "
+                        "1 = upper bound), Adam steps projected onto the box, so bounds and corners "
+                        "are reachable; 'logistic' = x = lo + (hi - lo) sigmoid(u), always inside "
+                        "(default box)")
+    p.add_argument("--learning-rate", type=float, default=None,
+                   help="Adam step in the search coordinate (box: fraction of each variable's range "
+                        "per step; logistic: units of u); default 0.2 for box, 0.3 for logistic")
+    p.add_argument("--seeds", type=int, default=4, 
+                   help="ensemble size (packings; default 4, `gearpd sweep` uses 2)")
     p.add_argument("--holes", type=int, default=1, help="1 or the gear's 8 holes")
-    p.add_argument("--settle", type=float, default=0.005, help="settling time, s")
-    p.add_argument("--duration", type=float, default=0.01, help="measurement window, s")
+    p.add_argument("--settle", type=float, default=0.005, help="settling time, s (default 0.005)")
+    p.add_argument("--duration", type=float, default=0.01, help="measurement window, s (default 0.01)")
     p.add_argument("--excitation", default=None, help="gear (default), sine or none")
     p.add_argument("--hole-depth-mm", type=float, default=None, help="hole depth (default 30 mm)")
     p.add_argument("--grid-mm", default="1:9:1",
@@ -108,7 +120,7 @@ def spec_from_args(args):
 def run(args) -> dict:
     from gearpd_jax._design import validate_design
 
-    from ._search import bruteforce, search
+    from ._search import DEFAULT_LEARNING_RATE, bruteforce, search
 
     vary = tuple(v.strip() for v in args.vary.split(",") if v.strip())
     for v in vary:
@@ -134,8 +146,17 @@ def run(args) -> dict:
     if args.out:
         os.makedirs(args.out, exist_ok=True)
         log_file = os.path.join(args.out, "iterates.jsonl")
+    if args.steps < 1:
+        raise ValueError(f"--steps: expected a positive integer, got {args.steps}")
+    if args.starts < 1:
+        raise ValueError(f"--starts: expected a positive integer, got {args.starts}")
+    if args.learning_rate is not None and not (math.isfinite(args.learning_rate)
+                                               and args.learning_rate > 0):
+        raise ValueError(f"--learning-rate: expected a positive number, got {args.learning_rate}")
+    transform = getattr(args, "transform", "box")
     res = search(spec, start, vary, estimator=args.estimator, steps=args.steps, starts=args.starts,
-                 learning_rate=args.learning_rate, log_file=log_file, progress=not args.no_progress)
+                 learning_rate=args.learning_rate, log_file=log_file, progress=not args.no_progress,
+                 transform=transform)
     out = {
         "optimum": {"diameter_mm": res.design["diameter"], "fill": res.design["fill"],
                     "restitution": res.design["restitution"],
@@ -145,6 +166,10 @@ def run(args) -> dict:
         "iterations": res.iterations,
         "converged": res.converged,
         "estimator": args.estimator,
+        "transform": transform,
+        "learning_rate": (args.learning_rate if args.learning_rate is not None
+                          else DEFAULT_LEARNING_RATE[transform]),
+        "starts": args.starts,
         "vary": list(vary),
         "rpm": args.rpm, "load_class": args.load_class, "excitation": spec.excitation,
         "seeds": args.seeds, "holes": args.holes, "settle_s": args.settle, "duration_s": args.duration,

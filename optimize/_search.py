@@ -1,18 +1,40 @@
 """The optax design search and the brute-force sweep it is compared with (issue 4).
 
 The search maximises the ensemble-mean dissipation per mesh cycle over the varied design variables
-in unconstrained coordinates ``u`` (``x = lo + (hi - lo) σ(u)``, so every iterate is feasible):
-Adam on ``-f`` with the gradient from a selectable estimator (default: ensemble central finite
-differences with common random packings, the estimator that stays unbiased at long horizons),
-``dx/du = (x - lo)(hi - x) / (hi - lo)`` by the chain rule. Several starts spread over the bounds;
-the best final iterate wins.
+with Adam on ``-f`` in one of two coordinates (``transform``):
 
-An iterate the model cannot evaluate (the packing generator cannot place that many particles,
-or a finite-difference stencil would leave the bounds) ends its start, logged with its reason.
+* ``box`` (default) — each varied variable scaled to ``z = (x - lo) / (hi - lo)`` in [0, 1]; Adam
+  steps in ``z`` (``dx/dz = hi - lo``) and every iterate is projected (clipped) onto the box, so a
+  bound or a corner is reached in a few steps (from mid-range in ``0.5 / learning_rate`` steps)
+  and an iterate can sit exactly on it. The default because the optima measured so far lie on the
+  bounds (d = 1 mm, ψ 0.9; docs/design.md "Done-criteria"): on the reduced 3-D case (b) the
+  logistic search reached 0.61 of the grid best, the box search reached the corner region (see
+  docs/design.md for the numbers), and on an analytic objective with a corner maximum the box
+  search reaches the corner (1 mm, 0.95) exactly in 3 steps from (5 mm, 0.575) while the
+  logistic one is at (1.36 mm, 0.916) after 12 (tests/test_optimize.py).
+* ``logistic`` — unconstrained ``u`` with ``x = lo + (hi - lo) σ(u)`` (every iterate strictly
+  inside), ``dx/du = (x - lo)(hi - x) / (hi - lo)`` by the chain rule; the derivative vanishes at
+  the bounds, so a boundary optimum is approached ever more slowly. Smooth for interior optima.
 
-Convergence (per start): the largest step in ``u`` below ``tol_u`` for ``patience`` iterates in a
-row, or every gradient component within ``z_stop`` standard errors of zero (the estimate can no
-longer tell the direction) for ``patience`` iterates, or ``steps`` iterations.
+The gradient comes from a selectable estimator (default: ensemble central finite differences with
+common random packings, the estimator that stays unbiased at long horizons; at a bound its stencil
+is one-sided, see :mod:`gearpd_jax._estimators`, and the log row's ``stencil`` says which).
+Several starts spread over the bounds; the best iterate over all starts wins. A design already
+evaluated (e.g. the box search staying on a corner, or another start arriving there) is not run
+again: the estimate is reused (the model is deterministic for a given ensemble), logged with
+``"cached": true`` and cost 0.
+
+An iterate the model cannot evaluate (the packing generator cannot place that many particles)
+ends its start, logged with its reason.
+
+Convergence (per start): the largest step in the search coordinate (``u`` or ``z``, after the
+projection) below ``tol_u`` for ``patience`` iterates in a row (a box iterate pinned on a bound by
+its gradient moves 0), or every gradient component within ``z_stop`` standard errors of zero (the
+estimate can no longer tell the direction) for ``patience`` iterates, or ``steps`` iterations.
+
+The reported objective and standard error are those of the best iterate's ensemble (the
+estimate's centre point, same seeds); only where the estimator has no standard error of its value
+(autodiff, windowed) is the design evaluated once more (one more simulation-equivalent).
 """
 
 from __future__ import annotations
@@ -31,7 +53,10 @@ import optax
 from gearpd_jax._design import BOUNDS, DesignSpec, evaluate_design
 from gearpd_jax._estimators import estimate_gradient
 
-__all__ = ["SearchResult", "bruteforce", "search"]
+__all__ = ["DEFAULT_LEARNING_RATE", "TRANSFORMS", "SearchResult", "bruteforce", "search"]
+
+TRANSFORMS = ("box", "logistic")
+DEFAULT_LEARNING_RATE = {"box": 0.2, "logistic": 0.3}
 
 
 @dataclasses.dataclass
@@ -49,15 +74,27 @@ class SearchResult:
     spread: dict
 
 
-def _phys(u, name):
+def _phys(u, name, transform="logistic"):
     lo, hi = BOUNDS[name]
+    if transform == "box":
+        return min(hi, max(lo, lo + (hi - lo) * min(1.0, max(0.0, u))))
     return lo + (hi - lo) / (1.0 + math.exp(-u))
 
 
-def _unc(x, name):
+def _unc(x, name, transform="logistic"):
     lo, hi = BOUNDS[name]
     p = (x - lo) / (hi - lo)
+    if transform == "box":
+        return min(1.0, max(0.0, p))
+    p = min(1.0 - 1e-9, max(1e-9, p))  # a start on a bound: just inside
     return math.log(p) - math.log1p(-p)
+
+
+def _dxdu(x, name, transform="logistic"):
+    lo, hi = BOUNDS[name]
+    if transform == "box":
+        return hi - lo
+    return (x - lo) * (hi - x) / (hi - lo)
 
 
 def _starts(start: dict, vary, n_starts: int):
@@ -74,17 +111,26 @@ def _starts(start: dict, vary, n_starts: int):
 
 
 def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd", steps=20,
-           learning_rate=0.3, starts=1, tol_u=0.02, z_stop=1.0, patience=2, log_file=None,
-           progress=True, estimator_options=None) -> SearchResult:
+           learning_rate=None, starts=1, tol_u=0.02, z_stop=1.0, patience=2, log_file=None,
+           progress=True, estimator_options=None, transform="box") -> SearchResult:
     """Maximise dissipation per cycle. ``start``: ``{"diameter": mm, "fill", "restitution"[,
-    "friction"]}``; ``vary``: names to optimise (others stay at ``start``)."""
+    "friction"]}``; ``vary``: names to optimise (others stay at ``start``); ``transform``:
+    ``box`` or ``logistic`` (module docstring); ``learning_rate``: Adam's step in that coordinate
+    (default :data:`DEFAULT_LEARNING_RATE`)."""
     for v in vary:
         if v not in BOUNDS:
             raise ValueError(f"vary: unknown design variable {v!r}; expected {tuple(BOUNDS)}")
+    if transform not in TRANSFORMS:
+        raise ValueError(f"transform: expected one of {TRANSFORMS}, got {transform!r}")
+    if learning_rate is None:
+        learning_rate = DEFAULT_LEARNING_RATE[transform]
+    if not (isinstance(learning_rate, (int, float)) and learning_rate > 0):
+        raise ValueError(f"learning_rate: expected a positive number, got {learning_rate!r}")
     names = [n for n in ("diameter", "fill", "restitution", "friction") if n in start]
     opts = dict(estimator_options or {})
     log, total_cost, iters = [], 0.0, 0
-    best = None
+    best = None  # (value, design, estimate)
+    memo = {}
     fh = open(log_file, "a") if log_file else None  # noqa: SIM115
     bar = None
     if progress:
@@ -92,43 +138,53 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
 
         bar = tqdm(total=steps * starts, desc="optimize", unit="it", file=sys.stderr, leave=False)
     any_converged = False
+
+    def emit(row):
+        log.append(row)
+        if fh:
+            fh.write(json.dumps(row) + "\n")
+            fh.flush()
+
     try:
         for k, s0 in enumerate(_starts(start, vary, starts)):
-            u = jnp.asarray([_unc(s0[v], v) for v in vary])
+            u = jnp.asarray([_unc(s0[v], v, transform) for v in vary])
             opt = optax.adam(learning_rate)
             state = opt.init(u)
             calm = quiet = 0
-            hist = []
+            it = -1
             for it in range(steps):
                 design = dict(s0)
                 for i, v in enumerate(vary):
-                    design[v] = _phys(float(u[i]), v)
+                    design[v] = _phys(float(u[i]), v, transform)
                 x = tuple(design[n] for n in names)
-                try:
-                    est = estimate_gradient(estimator, spec, x, vary, **opts)
-                except ValueError as e:  # e.g. the packing generator cannot place the particles
-                    row = {"start": k, "iteration": it, "design": design, "status": f"stopped: {e}"}
-                    log.append(row)
-                    if fh:
-                        fh.write(json.dumps(row) + "\n")
-                        fh.flush()
-                    break
-                total_cost += est.cost
+                key = tuple(round(float(c), 12) for c in x)
+                cached = key in memo
+                if cached:
+                    est = memo[key]
+                else:
+                    try:
+                        est = estimate_gradient(estimator, spec, x, vary, **opts)
+                    except ValueError as e:  # e.g. the packing generator cannot place the particles
+                        emit({"start": k, "iteration": it, "design": design, "status": f"stopped: {e}"})
+                        break
+                    memo[key] = est
+                    total_cost += est.cost
                 iters += 1
-                dxdu = np.asarray([(design[v] - BOUNDS[v][0]) * (BOUNDS[v][1] - design[v])
-                                   / (BOUNDS[v][1] - BOUNDS[v][0]) for v in vary])
+                dxdu = np.asarray([_dxdu(design[v], v, transform) for v in vary])
                 g_u = -np.asarray(est.grad) * dxdu  # minimise -f
                 row = {"start": k, "iteration": it, "design": design, "objective": est.value,
                        "gradient": dict(zip(vary, map(float, est.grad))),
                        "stderr": dict(zip(vary, map(float, est.stderr))),
-                       "estimator": estimator, "cost": est.cost}
-                log.append(row)
-                hist.append((est.value, design))
-                if fh:
-                    fh.write(json.dumps(row) + "\n")
-                    fh.flush()
+                       "estimator": estimator, "cost": 0.0 if cached else est.cost,
+                       "transform": transform}
+                stencil = getattr(est, "stencil", ())
+                if stencil:
+                    row["stencil"] = dict(zip(vary, stencil))
+                if cached:
+                    row["cached"] = True
+                emit(row)
                 if best is None or est.value > best[0]:
-                    best = (est.value, design)
+                    best = (est.value, design, est)
                 if bar is not None:
                     bar.update(1)
                     bar.set_postfix(d=f"{design.get('diameter', 0):.2f}", f=f"{est.value:.3g}")
@@ -138,8 +194,12 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
                 else:
                     quiet = 0
                 updates, state = opt.update(jnp.asarray(g_u), state, u)
-                u = optax.apply_updates(u, updates)
-                calm = calm + 1 if float(jnp.max(jnp.abs(updates))) < tol_u else 0
+                new_u = optax.apply_updates(u, updates)
+                if transform == "box":
+                    new_u = jnp.clip(new_u, 0.0, 1.0)  # projection onto the box
+                moved = float(jnp.max(jnp.abs(new_u - u)))
+                u = new_u
+                calm = calm + 1 if moved < tol_u else 0
                 if calm >= patience or quiet >= patience:
                     any_converged = True
                     break
@@ -154,11 +214,13 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
         raise ValueError("start: no start design could be evaluated (see the iterate log)")
     tail = [r["design"] for r in log if "objective" in r][-3:]
     spread = {v: float(np.std([d[v] for d in tail])) for v in vary}
-    # Standard error of the objective at the best design: a fresh ensemble evaluation.
-    ev = evaluate_design(spec, *[best[1][n] for n in names])
-    total_cost += 1.0
-    return SearchResult(best[1], ev.dissipated_per_cycle_J, ev.stderr_per_cycle_J, iters, total_cost,
-                        any_converged, log, spread)
+    value, se = best[0], float(getattr(best[2], "value_stderr", float("nan")))
+    if not math.isfinite(se):
+        # Standard error of the objective at the best design: an ensemble evaluation.
+        ev = evaluate_design(spec, *[best[1][n] for n in names])
+        total_cost += 1.0
+        value, se = ev.dissipated_per_cycle_J, ev.stderr_per_cycle_J
+    return SearchResult(best[1], value, se, iters, total_cost, any_converged, log, spread)
 
 
 def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=True, *,

@@ -84,3 +84,96 @@ def test_unknown_estimator_and_variable_are_value_errors():
         E.estimate_gradient("magic", spec, X0)
     with pytest.raises(ValueError, match="^vary:"):
         E.estimate_gradient("fd", spec, X0, vary=("colour",))
+
+
+def _fake_stencil(monkeypatch, fn, seeds=(0.0, 1.0, 2.0)):
+    """Stand-in for the ensemble: per-seed totals fn(design) + a seed offset (common to every
+    design, so it cancels in paired differences); per-cycle scaling = identity."""
+    calls = []
+
+    def stencil(spec, designs, n_slots=None):
+        calls.append(list(designs))
+        return None, np.asarray([[fn(d) + 1e-3 * s for s in seeds] for d in designs])
+
+    monkeypatch.setattr(E, "_stencil_eval", stencil)
+    monkeypatch.setattr(E, "per_cycle", lambda prep, t: t)
+    return calls
+
+
+def _smooth(d):  # f(d, ψ, e) with known derivatives
+    return 2.0 * d[0] - 0.3 * d[0] ** 2 + 5.0 * d[1] ** 3 - 1.5 * d[2]
+
+
+def _dsmooth(d):
+    return np.array([2.0 - 0.6 * d[0], 15.0 * d[1] ** 2, -1.5])
+
+
+def test_fd_one_sided_at_bounds_equals_analytic_derivative(monkeypatch):
+    """At the lower diameter bound and the upper fill / restitution bounds the fd stencil is
+    forward / backward with the same h (no ValueError), equals the one-sided difference of the
+    smooth function exactly and its derivative to O(h); inside it stays central (O(h²))."""
+    calls = _fake_stencil(monkeypatch, _smooth)
+    spec = D.DesignSpec(excitation="sine")
+    vary = ("diameter", "fill", "restitution")
+    x = (1.0, 0.95, 0.95)  # a corner: d on its lower bound, ψ and e on their upper bounds
+    h_rel = 0.01
+    est = E.estimate_gradient("fd", spec, x, vary=vary, h_rel=h_rel)
+    assert est.stencil == ("forward", "backward", "backward")
+    assert est.cost == 4.0 and len(calls[-1]) == 4  # centre + one point per variable
+    for dsg in calls[-1]:
+        for v, c in zip(vary, dsg):
+            lo, hi = D.BOUNDS[v]
+            assert lo <= c <= hi
+    h = np.asarray([h_rel * abs(c) for c in x])
+    xs = np.asarray(x)
+    one_sided = [(_smooth(xs + h * np.eye(3)[0]) - _smooth(xs)) / h[0],
+                 (_smooth(xs) - _smooth(xs - h * np.eye(3)[1])) / h[1],
+                 (_smooth(xs) - _smooth(xs - h * np.eye(3)[2])) / h[2]]
+    np.testing.assert_allclose(est.grad, one_sided, rtol=1e-9)
+    np.testing.assert_allclose(est.grad, _dsmooth(x), rtol=0.05)  # O(h) from the curvature
+    assert np.all(est.stderr < 1e-9)  # the seed offsets cancel in the paired differences
+    assert est.value == pytest.approx(_smooth(x) + 1e-3, rel=1e-12)
+    assert est.value_stderr == pytest.approx(1e-3 / np.sqrt(3), rel=1e-9)
+    inner = E.estimate_gradient("fd", spec, (4.0, 0.6, 0.7), vary=vary, h_rel=h_rel)
+    assert inner.stencil == ("central",) * 3 and inner.cost == 7.0
+    np.testing.assert_allclose(inner.grad, _dsmooth((4.0, 0.6, 0.7)), rtol=1e-3)
+    # Within h of a bound (not on it) the stencil is one-sided too.
+    near = E.estimate_gradient("fd", spec, (1.005, 0.6, 0.7), vary=("diameter",), h_rel=h_rel)
+    assert near.stencil == ("forward",)
+
+
+def test_spsa_one_sided_at_a_bound(monkeypatch):
+    """SPSA at a bound: every perturbation stays inside, the bounded component points inward,
+    the estimate is finite and, for one variable (no cross-talk), the one-sided difference."""
+    calls = _fake_stencil(monkeypatch, _smooth)
+    spec = D.DesignSpec(excitation="sine")
+    x = (1.0, 0.6, 0.7)
+    est = E.estimate_gradient("spsa", spec, x, vary=("diameter",), c_rel=0.01, directions=4)
+    assert est.stencil == ("forward",) and est.cost == 5.0
+    assert all(d[0] > 1.0 for d in calls[-1][1:])
+    fwd = (_smooth((1.01, 0.6, 0.7)) - _smooth(x)) / 0.01
+    np.testing.assert_allclose(est.grad, [fwd], rtol=1e-9)
+    both = E.estimate_gradient("spsa", spec, (1.0, 0.95, 0.7), vary=("diameter", "fill"),
+                               c_rel=0.01, directions=4)
+    assert both.stencil == ("forward", "backward") and np.all(np.isfinite(both.grad))
+    for dsg in calls[-1]:
+        assert 1.0 <= dsg[0] <= 9.0 and 0.2 <= dsg[1] <= 0.95
+    mixed = E.estimate_gradient("spsa", spec, (1.0, 0.6, 0.7), vary=("diameter", "fill"),
+                                c_rel=0.01, directions=4)
+    assert mixed.stencil == ("forward", "one-sided")
+    central = E.estimate_gradient("spsa", spec, (4.0, 0.6, 0.7), vary=("diameter",), c_rel=0.01)
+    assert central.stencil == ("central",) and central.cost == 9.0
+
+
+def test_fd_one_sided_on_a_tiny_dem_case_agrees_with_central():
+    """Restitution on its upper bound (0.95): the backward stencil runs (no ValueError), is
+    finite and has the sign of a central difference inside (more elastic → less dissipated)."""
+    spec = D.DesignSpec(rpm=600, excitation="sine", seeds=(0, 1, 2), settle=1.5e-3, duration=2e-3,
+                        config={"hole_depth_mm": 15.0})
+    edge = E.estimate_gradient("fd", spec, (4.0, 0.6, 0.95), vary=("restitution",), h_rel=0.25)
+    mid = E.estimate_gradient("fd", spec, X0, vary=("restitution",), h_rel=0.25)
+    assert edge.stencil == ("backward",) and mid.stencil == ("central",)
+    assert edge.cost == 2.0 and mid.cost == 3.0
+    for est in (edge, mid):
+        assert np.all(np.isfinite(est.grad)) and est.value > 0
+    assert edge.grad[0] < 0 and mid.grad[0] < 0

@@ -41,7 +41,7 @@ def test_search_reaches_known_optimum_multistart_and_logs(monkeypatch, tmp_path)
     log = tmp_path / "it.jsonl"
     res = search_mod.search(DesignSpec(excitation="sine"), {"diameter": 2.0, "fill": 0.8, "restitution": 0.7},
                             ("diameter", "fill"), steps=150, starts=2, learning_rate=0.2,
-                            log_file=str(log), progress=False)
+                            log_file=str(log), progress=False, transform="logistic")
     assert res.design["diameter"] == pytest.approx(D_STAR, abs=0.1)
     assert res.design["fill"] == pytest.approx(F_STAR, abs=0.03)
     assert res.converged
@@ -161,3 +161,84 @@ def test_bruteforce_3d_grid_optimum_and_comparison(monkeypatch, tmp_path, capsys
             run(p.parse_args(base + [opt, bad]))
     assert optimize_main(base + ["--grid-fill", "0.1:0.5:0.2"]) == 2
     assert "--grid-fill" in capsys.readouterr().err
+
+
+def _corner_f(d, f):  # maximum on the corner d = 1 mm (lower bound), ψ = 0.95 (upper bound)
+    return 1e-3 * (1.0 + 0.05 * (9.0 - d) + 0.5 * f)
+
+
+def _corner_estimate(name, spec, x, vary, **_):
+    import numpy as np
+
+    from gearpd_jax._design import validate_design
+
+    validate_design(*x)  # an iterate outside the bounds would be a bug
+    g = {"diameter": -0.05e-3, "fill": 0.5e-3}
+    return GradientEstimate(_corner_f(x[0], x[1]), np.array([g[v] for v in vary]),
+                            np.full(len(vary), 1e-9), 5.0, name, tuple(vary),
+                            ("central",) * len(vary), 1e-8)
+
+
+def test_box_transform_reaches_a_corner_inside_the_bounds(monkeypatch, tmp_path):
+    """Box coordinates with projection: every iterate inside the bounds, the corner (1 mm, 0.95)
+    reached exactly in 3 steps from mid-range, the start ends by the 'calm' rule (the projected
+    step is 0), the repeated corner is not re-run (cached, cost 0), and the estimate's value SE is
+    reported without an extra evaluation. The logistic coordinate is still far from the corner
+    after the same budget (its dx/du vanishes at the bounds)."""
+    monkeypatch.setattr(search_mod, "estimate_gradient", _corner_estimate)
+
+    def no_eval(*a, **k):
+        raise AssertionError("no extra evaluation: the estimate has its value's SE")
+
+    monkeypatch.setattr(search_mod, "evaluate_design", no_eval)
+    start = {"diameter": 5.0, "fill": 0.575, "restitution": 0.7}
+    log = tmp_path / "it.jsonl"
+    res = search_mod.search(DesignSpec(excitation="sine"), start, ("diameter", "fill"), steps=12,
+                            starts=2, log_file=str(log), progress=False)
+    rows = [json.loads(line) for line in log.read_text().splitlines()]
+    for r in rows:
+        assert 1.0 <= r["design"]["diameter"] <= 9.0 and 0.2 <= r["design"]["fill"] <= 0.95
+        assert r["transform"] == "box" and r["stencil"] == {"diameter": "central", "fill": "central"}
+    first = [r for r in rows if r["start"] == 0]
+    assert [round(r["design"]["diameter"], 3) for r in first[:4]] == [5.0, 3.4, 1.8, 1.0]
+    assert res.design["diameter"] == 1.0 and res.design["fill"] == 0.95
+    assert res.value == pytest.approx(_corner_f(1.0, 0.95)) and res.stderr == 1e-8
+    assert res.converged and len(first) == 5  # 4 moves + one more at the pinned corner
+    cached = [r for r in rows if r.get("cached")]
+    assert cached and all(r["cost"] == 0.0 for r in cached)
+    assert res.cost == pytest.approx(5.0 * sum(1 for r in rows if not r.get("cached")))
+    assert res.iterations == len(rows)
+    lg = search_mod.search(DesignSpec(excitation="sine"), start, ("diameter", "fill"), steps=12,
+                           transform="logistic", progress=False)
+    assert lg.design["diameter"] > 1.2 and lg.design["fill"] < 0.95 and lg.value < res.value
+    with pytest.raises(ValueError, match="^transform:"):
+        search_mod.search(DesignSpec(excitation="sine"), start, transform="tanh", progress=False)
+
+
+def test_box_transform_finds_an_interior_optimum(monkeypatch):
+    """The projection does not hurt an interior optimum (the analytic objective of the first
+    test)."""
+    monkeypatch.setattr(search_mod, "estimate_gradient", _fake_estimate)
+    monkeypatch.setattr(search_mod, "evaluate_design", _fake_eval)
+    res = search_mod.search(DesignSpec(excitation="sine"), {"diameter": 2.0, "fill": 0.8, "restitution": 0.7},
+                            ("diameter", "fill"), steps=150, learning_rate=0.05, progress=False)
+    assert res.design["diameter"] == pytest.approx(D_STAR, abs=0.15)
+    assert res.design["fill"] == pytest.approx(F_STAR, abs=0.03)
+
+
+def test_cli_transform_and_learning_rate_options(monkeypatch, tmp_path, capsys):
+    monkeypatch.setattr(search_mod, "estimate_gradient", _corner_estimate)
+    monkeypatch.setattr(search_mod, "evaluate_design", _fake_eval)
+    base = ["--excitation", "sine", "--seeds", "2", "--no-progress", "--vary", "diameter,fill",
+            "--json"]
+    assert optimize_main(base + ["--steps", "6"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["transform"] == "box" and out["learning_rate"] == 0.2 and out["starts"] == 1
+    assert out["optimum"]["diameter_mm"] == 1.0 and out["optimum"]["fill"] == 0.95
+    assert optimize_main(base + ["--transform", "logistic", "--learning-rate", "0.5", "--steps", "2"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["transform"] == "logistic" and out["learning_rate"] == 0.5
+    assert optimize_main(base + ["--learning-rate", "-1"]) == 2
+    assert "--learning-rate" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        optimize_main(base + ["--transform", "tanh"])
