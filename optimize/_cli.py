@@ -7,6 +7,7 @@ import json
 import math
 import os
 import sys
+import time
 
 VARY = ("diameter", "fill", "restitution", "friction")
 
@@ -154,9 +155,11 @@ def run(args) -> dict:
                                                and args.learning_rate > 0):
         raise ValueError(f"--learning-rate: expected a positive number, got {args.learning_rate}")
     transform = getattr(args, "transform", "box")
+    t_search = time.perf_counter()
     res = search(spec, start, vary, estimator=args.estimator, steps=args.steps, starts=args.starts,
                  learning_rate=args.learning_rate, log_file=log_file, progress=not args.no_progress,
                  transform=transform)
+    t_search = time.perf_counter() - t_search
     out = {
         "optimum": {"diameter_mm": res.design["diameter"], "fill": res.design["fill"],
                     "restitution": res.design["restitution"],
@@ -164,6 +167,7 @@ def run(args) -> dict:
                     "spread_last_iterates": res.spread},
         "cost_simulation_equivalents": res.cost,
         "iterations": res.iterations,
+        "wall_s": {"search": t_search},
         "converged": res.converged,
         "estimator": args.estimator,
         "transform": transform,
@@ -177,8 +181,10 @@ def run(args) -> dict:
     if args.friction is not None:
         out["optimum"]["friction"] = res.design.get("friction", args.friction)
     if args.compare_bruteforce:
+        t_bf = time.perf_counter()
         bf = bruteforce(spec, start, grid, grid_fill, progress=not args.no_progress,
                         restitutions=grid_rest)
+        out["wall_s"]["bruteforce"] = time.perf_counter() - t_bf
         out["bruteforce"] = bf
         best = bf["optimum_dissipated_per_cycle_J"]
         out["comparison"] = {

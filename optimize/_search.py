@@ -43,6 +43,7 @@ import dataclasses
 import json
 import math
 import sys
+import time
 
 import jax.numpy as jnp
 import numpy as np
@@ -159,6 +160,7 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
                 x = tuple(design[n] for n in names)
                 key = tuple(round(float(c), 12) for c in x)
                 cached = key in memo
+                t0 = time.perf_counter()
                 if cached:
                     est = memo[key]
                 else:
@@ -176,7 +178,7 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
                        "gradient": dict(zip(vary, map(float, est.grad))),
                        "stderr": dict(zip(vary, map(float, est.stderr))),
                        "estimator": estimator, "cost": 0.0 if cached else est.cost,
-                       "transform": transform}
+                       "transform": transform, "wall_s": time.perf_counter() - t0}
                 stencil = getattr(est, "stencil", ())
                 if stencil:
                     row["stencil"] = dict(zip(vary, stencil))
