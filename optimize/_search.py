@@ -236,7 +236,7 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
     ``optimum_diameter_mm``, ``optimum_fill``, ``optimum_dissipated_per_cycle_J``,
     ``cost_simulation_equivalents`` (the number of points, infeasible ones included) and
     ``curve`` (rows with diameter_mm, fill, dissipated_per_cycle_J, stderr_per_cycle_J,
-    n_particles, status). With a fill or restitution grid also ``optimum`` (diameter_mm, fill,
+    n_particles, status, wall_s). With a fill or restitution grid also ``optimum`` (diameter_mm, fill,
     restitution, dissipated_per_cycle_J, stderr_per_cycle_J of the best point) and ``grid`` (every
     point, rows as in ``curve`` plus restitution); ``curve`` is then the diameter slice of
     ``grid`` through the best point's fill and restitution."""
@@ -254,6 +254,7 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
         row = {"diameter_mm": d, "fill": f}
         if multi:
             row["restitution"] = e
+        t0 = time.perf_counter()
         try:
             ev = evaluate_design(spec, d, f, e, base.get("friction"))
         except ValueError as err:  # the packing generator cannot place the particles
@@ -263,6 +264,7 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
             row.update({"dissipated_per_cycle_J": ev.dissipated_per_cycle_J,
                         "stderr_per_cycle_J": ev.stderr_per_cycle_J, "n_particles": ev.n_particles,
                         "status": "capped" if getattr(ev, "capped", False) else "ok"})
+        row["wall_s"] = time.perf_counter() - t0
         rows.append(row)
         if bar is not None:
             bar.update(1)

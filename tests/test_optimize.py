@@ -151,7 +151,7 @@ def test_bruteforce_3d_grid_optimum_and_comparison(monkeypatch, tmp_path, capsys
     assert set(bf1) == {"optimum_diameter_mm", "optimum_fill", "optimum_dissipated_per_cycle_J",
                         "cost_simulation_equivalents", "curve"}
     assert set(bf1["curve"][0]) == {"diameter_mm", "fill", "dissipated_per_cycle_J",
-                                    "stderr_per_cycle_J", "n_particles", "status"}
+                                    "stderr_per_cycle_J", "n_particles", "status", "wall_s"}
     # Bad grids name their option (checked before the search runs).
     p = argparse.ArgumentParser()
     add_arguments(p)
