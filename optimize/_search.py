@@ -58,6 +58,7 @@ __all__ = ["DEFAULT_LEARNING_RATE", "TRANSFORMS", "SearchResult", "bruteforce", 
 
 TRANSFORMS = ("box", "logistic")
 DEFAULT_LEARNING_RATE = {"box": 0.2, "logistic": 0.3}
+SNAP = 1e-6  # box coordinate: a projected iterate this close to a bound is put on it
 
 
 @dataclasses.dataclass
@@ -198,7 +199,10 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
                 updates, state = opt.update(jnp.asarray(g_u), state, u)
                 new_u = optax.apply_updates(u, updates)
                 if transform == "box":
-                    new_u = jnp.clip(new_u, 0.0, 1.0)  # projection onto the box
+                    # projection onto the box; within SNAP of a bound counts as on it (Adam's eps
+                    # makes a step of exactly the distance to the bound fall short by ~1e-8)
+                    new_u = jnp.clip(new_u, 0.0, 1.0)
+                    new_u = jnp.where(new_u < SNAP, 0.0, jnp.where(new_u > 1.0 - SNAP, 1.0, new_u))
                 moved = float(jnp.max(jnp.abs(new_u - u)))
                 u = new_u
                 calm = calm + 1 if moved < tol_u else 0

@@ -242,3 +242,13 @@ def test_cli_transform_and_learning_rate_options(monkeypatch, tmp_path, capsys):
     assert "--learning-rate" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         optimize_main(base + ["--transform", "tanh"])
+
+
+def test_box_step_that_just_reaches_a_bound_lands_on_it(monkeypatch):
+    """From 20 % of the range a first Adam step of 0.2 ends ~1e-8 short of the bound (Adam's
+    eps); the projection puts it on the bound, so the corner design is the cached one."""
+    monkeypatch.setattr(search_mod, "estimate_gradient", _corner_estimate)
+    res = search_mod.search(DesignSpec(excitation="sine"), {"diameter": 2.6, "fill": 0.6, "restitution": 0.7},
+                            ("diameter",), steps=4, progress=False)
+    ds = [r["design"]["diameter"] for r in res.log]
+    assert ds[0] == pytest.approx(2.6) and ds[1] == 1.0
