@@ -247,7 +247,11 @@ def test_cli_transform_and_learning_rate_options(monkeypatch, tmp_path, capsys):
 def test_box_step_that_just_reaches_a_bound_lands_on_it(monkeypatch):
     """From 20 % of the range a first Adam step of 0.2 ends ~1e-8 short of the bound (Adam's
     eps); the projection puts it on the bound, so the corner design is the cached one."""
-    monkeypatch.setattr(search_mod, "estimate_gradient", _corner_estimate)
+    def steep(*a, **k):  # |dJ/dz| ~ 1e-3 per unit range, as the full-size 2.6 mm gradient
+        est = _corner_estimate(*a, **k)
+        return est._replace(grad=est.grad * 20)
+
+    monkeypatch.setattr(search_mod, "estimate_gradient", steep)
     res = search_mod.search(DesignSpec(excitation="sine"), {"diameter": 2.6, "fill": 0.6, "restitution": 0.7},
                             ("diameter",), steps=4, progress=False)
     ds = [r["design"]["diameter"] for r in res.log]
