@@ -10,7 +10,9 @@ Parts:
   (a subprocess with ``XLA_FLAGS=--xla_force_host_platform_device_count=2``). Run times are the best
   of 3 compiled calls; compile times are the first call minus that.
 * gradient cost and memory, one member (one speed, one packing): the forward run, the forward-mode
-  derivative (one ``jvp``) and reverse mode with and without block checkpointing; run time
+  derivative (one ``jvp``; with the reference tangent and with ``Model.tangent="native"``, the
+  C++ dual-number block), the whole design gradient d/d(diameter, fill, restitution) by
+  ``jacfwd`` with native tangents, and reverse mode with and without block checkpointing; run time
   relative to the forward run, and XLA's compiled memory analysis (temporaries + arguments +
   outputs, bytes) of each program.
 
@@ -21,6 +23,7 @@ Parts:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import platform
@@ -161,12 +164,21 @@ def main(argv=None):
         p0 = sb.preps[0]._replace(model=jax.tree.map(lambda leaf: leaf[-1], sb.models))  # fastest speed
         pos0, ang0 = prep.pos[0], prep.angles[0]
 
-        def value(e, ck=False):
-            return D.member_dissipation(D.neutral(p0), xj.at[2].set(e), pos0, ang0, ck).dissipated
+        p_nat = p0._replace(model=dataclasses.replace(p0.model, tangent="native"))
+
+        def value(e, ck=False, prep=p0):
+            return D.member_dissipation(D.neutral(prep), xj.at[2].set(e), pos0, ang0, ck).dissipated
+
+        def design_value(x3):  # d (mm), fill, e: the whole design gradient in one jacfwd
+            return D.member_dissipation(D.neutral(p_nat), xj.at[:3].set(x3), pos0, ang0, False).dissipated
 
         progs = {
             "forward_run": jax.jit(lambda e: value(e)),
             "jvp": jax.jit(lambda e: jax.jvp(value, (e,), (jnp.ones_like(e),))),
+            "jvp_native_tangent": jax.jit(lambda e: jax.jvp(lambda q: value(q, prep=p_nat), (e,),
+                                                            (jnp.ones_like(e),))),
+            "jacfwd_3_design_variables_native": jax.jit(
+                lambda e: jax.jacfwd(design_value)(xj[:3].at[2].set(e))),
             "reverse_checkpointed": jax.jit(jax.value_and_grad(lambda e: value(e, True))),
             "reverse_no_checkpoint": jax.jit(jax.value_and_grad(lambda e: value(e, False))),
         }
@@ -178,7 +190,7 @@ def main(argv=None):
             mem = _memory(c)
             out, run, _ = _twice(lambda c=c: c(e0), repeats=2)
             grads[name] = {"run_s": run, "compile_s": comp, "memory": mem,
-                           "value_or_grad": [float(v) for v in jax.tree.leaves(out)]}
+                           "value_or_grad": [float(x) for v in jax.tree.leaves(out) for x in np.ravel(v)]}
             print(json.dumps({name: grads[name]}), flush=True)
         base = grads["forward_run"]["run_s"]
         for g in grads.values():

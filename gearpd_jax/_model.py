@@ -56,8 +56,12 @@ class Model(eqx.Module):
         kernel: contact-force kernel, ``"auto"`` (default: the native C++ kernel on the CPU
             backend when it builds, else pure JAX; the environment variable ``GEARPD_KERNEL``
             overrides ``"auto"``), ``"native"`` or ``"jax"`` (static; see
-            :mod:`gearpd_jax._native`). Both give the same numbers; gradients always come from
-            the JAX kernel.
+            :mod:`gearpd_jax._native`). Both give the same numbers.
+        tangent: how the native block is differentiated (static): ``"reference"`` (default:
+            the jvp of the pure-JAX steps; forward and reverse mode, ~80x a native forward run)
+            or ``"native"`` (forward mode only: the block on dual numbers in C++, a few forward
+            costs; ``jax.grad`` / ``vjp`` then fail, JAX cannot transpose an FFI call). Only
+            matters when the native kernel runs.
     """
 
     radius: Array
@@ -80,6 +84,11 @@ class Model(eqx.Module):
     box: tuple = eqx.field(static=True, default=(0.02, 0.02, 0.04))
     capacity_multiplier: float = eqx.field(static=True, default=1.25)
     kernel: str = eqx.field(static=True, default="auto")
+    tangent: str = eqx.field(static=True, default="reference")
+
+    def __check_init__(self):
+        if self.tangent not in ("reference", "native"):
+            raise ValueError(f"tangent: expected 'reference' or 'native', got {self.tangent!r}")
 
     @property
     def n(self) -> int:

@@ -45,12 +45,10 @@ def _kinematics_table(model, t0, k, dtype):
     return jnp.concatenate([jnp.stack(cols, axis=1), acc], axis=1).astype(dtype)
 
 
-def _call(model, s):
-    from ._integrate import Forces, State
-
+def _inputs(model, s):
+    """Block's floating inputs (the 14 its tangent kernel differentiates) and the others."""
     dtype = s.pos.dtype
     n = model.n
-    k = model.rebuild_every
     f = s.forces
     forces = jnp.concatenate([f.f_el, f.f_nd, f.f_t, f.tq_t, f.tq_roll, f.f_body, f.tq_body], 1)
     led = s.ledger
@@ -65,27 +63,48 @@ def _call(model, s):
              1.0 if car is None else car.mass, 0.0 if car is None else car.stiffness,
              0.0 if car is None else car.damping]
     par = jnp.stack([jnp.asarray(pv[q], dtype) for q in PARAMS] + [jnp.asarray(x, dtype) for x in extra])
-    kin = _kinematics_table(model, s.t, k, dtype)
+    kin = _kinematics_table(model, s.t, model.rebuild_every, dtype)
     occ = model.occupancy
     occ = jnp.ones((n,), dtype) if occ is None else occ.astype(dtype)
     p = s.pairs
-    sd = jax.ShapeDtypeStruct
-    npair = p.xi.shape[0]
-    res = (sd((n, 3), dtype), sd((n, 3), dtype), sd((n, 3), dtype), sd((n, 21), dtype),
-           sd((npair, 3), dtype), sd((npair,), bool), sd((n,), dtype), sd((n, 3, 3), dtype),
-           sd((n, 3), bool), sd((12,), dtype), sd((2,), jnp.int32))
-    call = jax.ffi.ffi_call(_native.target("Block", dtype), res, vmap_method="broadcast_all")
+    floats = (s.pos, s.vel, s.angvel, forces, model.radius.astype(dtype), model.mass.astype(dtype),
+              model.inertia.astype(dtype), occ, p.xi, p.path.astype(dtype), s.wall_xi, scal, par, kin)
+    others = (p.idx.astype(jnp.int32), p.touching, s.wall_touching, cnt)
+    return floats, others
+
+
+def _block_args(floats, others):
+    pos, vel, angvel, forces, r, m, inertia, occ, xi, path, wxi, scal, par, kin = floats
+    idx, touching, wall_touching, cnt = others
+    return (pos, vel, angvel, forces, r, m, inertia, occ, idx, xi, touching, path, wxi,
+            wall_touching, scal, cnt, par, kin)
+
+
+def _attrs(model):
     law = model.law
-    out = call(s.pos, s.vel, s.angvel, forces, model.radius.astype(dtype),
-               model.mass.astype(dtype), model.inertia.astype(dtype), occ,
-               p.idx.astype(jnp.int32), p.xi, p.touching, p.path.astype(dtype), s.wall_xi,
-               s.wall_touching, scal, cnt, par, kin,
-               law=np.int32(_LAW_IDS[type(law)]), rolling=np.int32(bool(law.rolling)),
-               eps_overlap=np.float64(law.overlap_smoothing),
-               eps_friction=np.float64(law.friction_smoothing),
-               frame=np.int32(_FRAMES[model.frame]), carrier=np.int32(car is not None),
-               weighted=np.int32(model.occupancy is not None))
-    pos, vel, angvel, fo, xi, touching, path, wall_xi, wall_touching, sc, cn = out
+    return dict(law=np.int32(_LAW_IDS[type(law)]), rolling=np.int32(bool(law.rolling)),
+                eps_overlap=np.float64(law.overlap_smoothing),
+                eps_friction=np.float64(law.friction_smoothing),
+                frame=np.int32(_FRAMES[model.frame]), carrier=np.int32(model.carrier is not None),
+                weighted=np.int32(model.occupancy is not None))
+
+
+def _float_shapes(model, s):
+    """Shapes of Block's 8 floating outputs (pos, vel, angvel, forces, xi, path, wall_xi, scal)."""
+    dtype = s.pos.dtype
+    n, npair = model.n, s.pairs.xi.shape[0]
+    sd = jax.ShapeDtypeStruct
+    return (sd((n, 3), dtype), sd((n, 3), dtype), sd((n, 3), dtype), sd((n, 21), dtype),
+            sd((npair, 3), dtype), sd((n,), dtype), sd((n, 3, 3), dtype), sd((12,), dtype))
+
+
+def _state(model, s, fl, ints):
+    """The block's State from its 8 floating outputs ``fl`` and (touching, wall_touching, counts)."""
+    from ._integrate import Forces, State
+
+    pos, vel, angvel, fo, xi, path, wall_xi, sc = fl
+    touching, wall_touching, cn = ints
+    p, c, led = s.pairs, s.carrier, s.ledger
     forces = Forces(*(fo[:, 3 * q:3 * q + 3] for q in (0, 1, 2, 5, 3, 4, 6)))
     like = lambda x, ref: x.astype(jnp.asarray(ref).dtype)  # noqa: E731
     pairs = eqx.tree_at(lambda q: (q.xi, q.touching, q.path), p, (xi, touching, like(path, p.path)))
@@ -99,12 +118,62 @@ def _call(model, s):
                  carrier, like(sc[4], s.u_n), like(sc[5], s.u_t), ledger)
 
 
+def _call(model, s):
+    dtype = s.pos.dtype
+    n, npair = model.n, s.pairs.xi.shape[0]
+    sd = jax.ShapeDtypeStruct
+    fshapes = _float_shapes(model, s)
+    res = (*fshapes[:5], sd((npair,), bool), fshapes[5], fshapes[6], sd((n, 3), bool), fshapes[7],
+           sd((2,), jnp.int32))
+    call = jax.ffi.ffi_call(_native.target("Block", dtype), res, vmap_method="broadcast_all")
+    floats, others = _inputs(model, s)
+    out = call(*_block_args(floats, others), **_attrs(model))
+    pos, vel, angvel, fo, xi, touching, path, wall_xi, wall_touching, sc, cn = out
+    return _state(model, s, (pos, vel, angvel, fo, xi, path, wall_xi, sc), (touching, wall_touching, cn))
+
+
 def reference_block(model, s):
     """The block's specification: ``model.rebuild_every`` JAX steps."""
     from ._integrate import step
 
     ref = dataclasses.replace(model, kernel="jax")
     return jax.lax.fori_loop(0, model.rebuild_every, lambda i, x: step(ref, x), s)
+
+
+# -- the tangent ------------------------------------------------------------------------------
+# model.tangent == "native": forward mode runs BlockJvp (the block on dual numbers,
+# _native/contacts.cc), a few forward costs. An FFI call has no transpose, so reverse mode
+# (grad, vjp) needs model.tangent == "reference" (the default): the tangent is then the jvp of
+# the pure-JAX reference, which JAX can transpose.
+
+
+def _layout(tree):
+    """(treedef, float mask, shapes of the leaves) of a pytree: static, no arrays kept."""
+    leaves, treedef = jax.tree.flatten(tree)
+    return treedef, tuple(jnp.issubdtype(jnp.result_type(x), jnp.inexact) for x in leaves), \
+        tuple(jnp.shape(x) for x in leaves)
+
+
+def _tangent_tree(floats, layout):
+    """A tangent pytree from its floating leaves (float0 zeros for the integer / boolean ones)."""
+    treedef, mask, shapes = layout
+    it = iter(floats)
+    return treedef.unflatten([next(it) if m else np.zeros(shp, jax.dtypes.float0)
+                              for m, shp in zip(mask, shapes)])
+
+
+def _native_tangent(model, s, t_model, t_s):
+    """Tangent of the block's output State (the BlockJvp kernel), for input tangents t_model, t_s."""
+    floats, others = _inputs(model, s)
+    _, dfloats = jax.jvp(lambda m, st: _inputs(m, st)[0], (model, s), (t_model, t_s))
+    dtype = s.pos.dtype
+    call = jax.ffi.ffi_call(_native.target("BlockJvp", dtype), _float_shapes(model, s),
+                            vmap_method="broadcast_all")
+    dout = call(*_block_args(floats, others), *dfloats, **_attrs(model))
+    ints = (s.pairs.touching, s.wall_touching, jnp.zeros((2,), jnp.int32))
+    zeros = tuple(jnp.zeros_like(x) for x in dout)
+    _, t_state = jax.jvp(lambda fl: _state(model, s, fl, ints), (zeros,), (tuple(dout),))
+    return t_state
 
 
 @jax.custom_jvp
@@ -116,5 +185,7 @@ def native_block(model, s):
 @native_block.defjvp
 def _native_block_jvp(primals, tangents):
     out = native_block(*primals)
+    if primals[0].tangent == "native":
+        return out, _native_tangent(*primals, *tangents)
     _, tan = jax.jvp(reference_block, primals, tangents)
     return out, tan

@@ -102,6 +102,51 @@ def test_native_block_vmap():
         _compare(jax.tree.map(lambda a: a[q], batched), one, 1e-10)
 
 
+def _float_leaves(tree):
+    return [np.asarray(x) for x in jax.tree.leaves(tree) if np.asarray(x).dtype != jax.dtypes.float0]
+
+
+def _close(x, y, tol=1e-8):
+    np.testing.assert_allclose(x, y, rtol=0, atol=tol * max(float(np.max(np.abs(y), initial=0)), 1e-30))
+
+
+def test_native_tangent_equals_reference_jvp():
+    """tangent="native" (the block on dual numbers in C++) gives the jvp of the JAX steps: every
+    output's tangent, through rebuilds, for restitution, radius and friction at once; and under
+    vmap. Reverse mode keeps the reference (tested above)."""
+    model, s = _case(carrier=False, occupancy=True)
+    nat = dataclasses.replace(model, kernel="native", tangent="native")
+    ref = dataclasses.replace(model, kernel="jax")
+
+    def run(x, mdl):
+        e, r, mu = x
+        mdl = eqx.tree_at(lambda m: (m.restitution, m.radius, m.friction), mdl, (e, mdl.radius * r, mu))
+        return run_blocks(mdl, s, 3)
+
+    x0 = (jnp.asarray(0.7), jnp.asarray(1.0), jnp.asarray(0.3))
+    t = (jnp.asarray(1.0), jnp.asarray(0.01), jnp.asarray(0.5))
+    jvp = jax.jit(lambda x, t, mdl: jax.jvp(lambda q: run(q, mdl), (x,), (t,)), static_argnums=2)
+    (pa, ta), (pb, tb) = jvp(x0, t, nat), jvp(x0, t, ref)
+    _compare(pa, pb, 1e-8)
+    fa, fb = _float_leaves(ta), _float_leaves(tb)
+    assert len(fa) == len(fb) and any(np.max(np.abs(y)) > 0 for y in fb)
+    for x, y in zip(fa, fb):
+        _close(x, y)
+    # batched: vmap over the restitution, native tangents in the batched FFI call
+    es = jnp.array([0.5, 0.9])
+    vj = jax.jit(jax.vmap(lambda e: jax.jvp(lambda q: run(q, nat), ((e, x0[1], x0[2]),), (t,))[1]))(es)
+    for q, e in enumerate(es):
+        one = jvp((e, x0[1], x0[2]), t, ref)[1]
+        for x, y in zip(_float_leaves(jax.tree.map(lambda a: a[q], vj)), _float_leaves(one)):
+            _close(x, y)
+
+
+def test_tangent_option_is_checked():
+    model, _ = _case(carrier=False)
+    with pytest.raises(ValueError, match="tangent"):
+        dataclasses.replace(model, tangent="dual")
+
+
 @pytest.mark.parametrize("d,depth", [(2.0, 6.0), (1.0, 8.0)])
 def test_native_rebuild_equals_jax_md(d, depth):
     """Same pairs, order, history carry-over and flags as jax-md's cell list + sort."""

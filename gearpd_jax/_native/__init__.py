@@ -25,7 +25,7 @@ import warnings
 
 _SRC = os.path.join(os.path.dirname(__file__), "contacts.cc")
 _FLAGS = ["-O3", "-march=native", "-std=c++17", "-shared", "-fPIC", "-w"]
-KERNELS = ("Contacts", "Block", "Rebuild")  # handler symbols Gearpd<Kernel>F64 / F32
+KERNELS = ("Contacts", "Block", "BlockJvp", "Rebuild")  # handler symbols Gearpd<Kernel>F64 / F32
 
 
 def target(kernel: str, dtype) -> str:

@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <type_traits>
 #include <vector>
 
 #include "xla/ffi/api/ffi.h"
@@ -19,6 +20,55 @@
 namespace ffi = xla::ffi;
 
 namespace {
+
+// Forward-mode dual numbers: the same templated step code run on Dual<T> gives the tangent of
+// every output (the JVP of the block), with branches taken on the primal values, as JAX's jvp of
+// the reference does (jnp.where / comparisons act on primals; the tangents follow the branch).
+template <typename T>
+struct Dual {
+  T v, d;
+  Dual() = default;
+  template <typename U, typename = std::enable_if_t<std::is_arithmetic_v<U>>>
+  Dual(U x) : v(T(x)), d(T(0)) {}  // NOLINT: constants convert implicitly
+  Dual(T v_, T d_) : v(v_), d(d_) {}
+  friend Dual operator+(Dual a, Dual b) { return {a.v + b.v, a.d + b.d}; }
+  friend Dual operator-(Dual a, Dual b) { return {a.v - b.v, a.d - b.d}; }
+  friend Dual operator-(Dual a) { return {-a.v, -a.d}; }
+  friend Dual operator*(Dual a, Dual b) { return {a.v * b.v, a.d * b.v + a.v * b.d}; }
+  friend Dual operator/(Dual a, Dual b) {
+    T q = a.v / b.v;
+    return {q, (a.d - q * b.d) / b.v};
+  }
+  Dual& operator+=(Dual b) { v += b.v; d += b.d; return *this; }
+  Dual& operator-=(Dual b) { v -= b.v; d -= b.d; return *this; }
+  Dual& operator*=(Dual b) { *this = *this * b; return *this; }
+  friend bool operator<(Dual a, Dual b) { return a.v < b.v; }
+  friend bool operator>(Dual a, Dual b) { return a.v > b.v; }
+  friend bool operator<=(Dual a, Dual b) { return a.v <= b.v; }
+  friend bool operator>=(Dual a, Dual b) { return a.v >= b.v; }
+  friend bool operator==(Dual a, Dual b) { return a.v == b.v; }
+  friend bool operator!=(Dual a, Dual b) { return a.v != b.v; }
+  friend Dual sqrt(Dual a) {
+    T s = std::sqrt(a.v);
+    return {s, a.d / (T(2) * s)};
+  }
+  friend Dual exp(Dual a) {
+    T e = std::exp(a.v);
+    return {e, e * a.d};
+  }
+  friend Dual log1p(Dual a) { return {std::log1p(a.v), a.d / (T(1) + a.v)}; }
+  friend Dual fabs(Dual a) {  // jnp.abs: sign(x) t, 0 at 0
+    return a.v < 0 ? -a : (a.v > 0 ? a : Dual(T(0), T(0)));
+  }
+  friend Dual sin(Dual a) { return {std::sin(a.v), std::cos(a.v) * a.d}; }
+  friend Dual cos(Dual a) { return {std::cos(a.v), -std::sin(a.v) * a.d}; }
+};
+using std::cos;
+using std::exp;
+using std::fabs;
+using std::log1p;
+using std::sin;
+using std::sqrt;
 
 constexpr double kSqrt56 = 0.9128709291752768;  // sqrt(5/6)
 
@@ -41,7 +91,7 @@ inline V3<T> cross(V3<T> a, V3<T> b) {
 template <typename T>
 inline T norm(V3<T> a) {
   T s = dot(a, a);
-  return s > 0 ? std::sqrt(s) : T(0);
+  return s > 0 ? sqrt(s) : T(0);
 }
 template <typename T>
 inline T safe_div(T a, T b) { return b != 0 ? a / b : T(0); }
@@ -57,13 +107,13 @@ template <typename T>
 inline T smooth_relu(T x, T eps) {
   if (eps == 0) return x > 0 ? x : T(0);
   T u = x / eps;  // eps * logaddexp(u, 0)
-  return eps * (std::max(u, T(0)) + std::log1p(std::exp(-std::fabs(u))));
+  return eps * (std::max(u, T(0)) + log1p(exp(-fabs(u))));
 }
 template <typename T>
 inline T smooth_sat(T x, T eps) {
   if (eps == 0) return std::min(x, T(1));
-  T m0 = T(0.5) * (T(1) - std::sqrt(T(1) + eps * eps));
-  T m = T(0.5) * (x + T(1) - std::sqrt((x - T(1)) * (x - T(1)) + eps * eps));
+  T m0 = T(0.5) * (T(1) - sqrt(T(1) + eps * eps));
+  T m = T(0.5) * (x + T(1) - sqrt((x - T(1)) * (x - T(1)) + eps * eps));
   return (m - m0) / (T(1) - m0);
 }
 
@@ -102,21 +152,21 @@ inline Out<T> contact(const Law<T>& L, const Props<T>& p, T delta, V3<T> n, V3<T
   T f_el, gamma_n, k_t, gamma_t, u_n;
   if (L.law == 0) {
     T rd = p.r_eff * d;
-    T sqrt_rd = rd > 0 ? std::sqrt(rd) : T(0);
+    T sqrt_rd = rd > 0 ? sqrt(rd) : T(0);
     T s_n = T(2) * p.e_star * sqrt_rd;
     k_t = T(8) * p.g_star * sqrt_rd;
     f_el = T(4.0 / 3.0) * p.e_star * sqrt_rd * d;
     T sm = s_n * p.m_eff, km = k_t * p.m_eff;
-    gamma_n = T(-2 * kSqrt56) * L.beta * (sm > 0 ? std::sqrt(sm) : T(0));
-    gamma_t = T(-2 * kSqrt56) * L.beta * (km > 0 ? std::sqrt(km) : T(0));
+    gamma_n = T(-2 * kSqrt56) * L.beta * (sm > 0 ? sqrt(sm) : T(0));
+    gamma_t = T(-2 * kSqrt56) * L.beta * (km > 0 ? sqrt(km) : T(0));
     u_n = T(8.0 / 15.0) * p.e_star * sqrt_rd * d * d;
   } else {
-    T k = T(4.0 / 3.0) * p.e_star * std::sqrt(p.r_eff);
+    T k = T(4.0 / 3.0) * p.e_star * sqrt(p.r_eff);
     T zeta = -L.beta;
     k_t = p.kt_ratio * k;
     T on = d > 0 ? T(1) : T(0);
-    gamma_n = T(2) * zeta * std::sqrt(p.m_eff * k) * on;
-    gamma_t = T(2) * zeta * std::sqrt(p.m_eff * k_t) * on;
+    gamma_n = T(2) * zeta * sqrt(p.m_eff * k) * on;
+    gamma_t = T(2) * zeta * sqrt(p.m_eff * k_t) * on;
     f_el = k * d;
     u_n = T(0.5) * k * d * d;
   }
@@ -200,7 +250,7 @@ Sums<T> eval_contacts(int64_t n, int64_t np, const T* pos, const T* vel, const T
       touch[k] = false;
       continue;
     }
-    T dist = d2 > 0 ? std::sqrt(d2) : T(0);
+    T dist = d2 > 0 ? sqrt(d2) : T(0);
     V3<T> nrm = safe_div(T(1), dist) * dvec;
     T delta = ri + rj - dist;
     if (!(delta > L.cut)) {  // not active: every output of the reference is masked to zero
@@ -341,8 +391,136 @@ enum { kGravity = kNPar, kPitch, kAngle, kCarM, kCarK, kCarC, kNBlockPar };
 // Scalar state: time, carrier, stored energies and the energy ledger.
 enum { sT, sZ, sZdot, sZddot, sUn, sUt, sDn, sDt, sDr, sWbody, sA2, sMaxOv, kNScal };
 
-// K velocity-Verlet steps with the energy ledger: gearpd_jax._integrate.step, K times.
-// Forces (n, 21) per particle: [f_el, f_nd, f_t, tq_t, tq_roll, f_body, tq_body].
+// K velocity-Verlet steps with the energy ledger of one member: gearpd_jax._integrate.step, K
+// times. Forces (n, 21) per particle: [f_el, f_nd, f_t, tq_t, tq_roll, f_body, tq_body]. Every
+// array is updated in place; F1 is scratch of the same size as F0. S = T for the block, Dual<T>
+// for its tangent (BlockJvp).
+template <typename S>
+void block_steps(int64_t n, int64_t np, int64_t nk, S* pos, S* vel, S* w, S* F0, S* F1, S* xi,
+                 bool* touch, S* path, S* wxi, bool* wtouch, S* sc, int32_t* cnt, const S* r,
+                 const S* m, const S* in, const S* occ, const int32_t* ii, const S* par,
+                 const S* kin, int32_t law, int32_t rolling, double eps_ov, double eps_fr,
+                 int32_t frame, int32_t carrier, int32_t weighted) {
+  S* const F_out = F0;
+  const S dt = par[kDt], half_dt = S(0.5) * par[kDt];
+  const S g0 = par[kGravity], pitch = par[kPitch], angle = par[kAngle];
+  Law<S> L{law, rolling != 0, S(eps_ov), S(eps_fr), par[kBeta], par[kMu], par[kMuRoll], dt,
+         active_cut<S>(eps_ov)};
+  std::vector<S> dx(n * 6);          // displacements and rotations of the step
+  std::vector<S> inv(2 * n);         // 1/m, 1/I
+  for (int64_t i = 0; i < n; ++i) {
+    inv[2 * i] = S(1) / m[i];
+    inv[2 * i + 1] = S(1) / in[i];
+  }
+
+  for (int64_t k = 0; k < nk; ++k) {
+    // 1-2. kick and drift
+    for (int64_t i = 0; i < n; ++i) {
+      const S* f = F0 + 21 * i;
+      const S im = inv[2 * i], ii_ = inv[2 * i + 1];
+      for (int c = 0; c < 3; ++c) {
+        S force = f[c] + f[3 + c] + f[6 + c] + f[15 + c];
+        S torque = f[9 + c] + f[12 + c] + f[18 + c];
+        vel[3 * i + c] += half_dt * force * im;
+        w[3 * i + c] += half_dt * torque * ii_;
+        dx[6 * i + c] = dt * vel[3 * i + c];
+        dx[6 * i + 3 + c] = dt * w[3 * i + c];
+        pos[3 * i + c] += dx[6 * i + c];
+      }
+      path[i] += norm(load(vel + 3 * i)) * dt;
+    }
+    sc[sT] += dt;
+    const S zdot_half = sc[sZdot] + half_dt * sc[sZddot];
+    const S z_new = sc[sZ] + dt * zdot_half;
+
+    // 3. forces at the new instant
+    Sums<S> s = eval_contacts<S>(n, np, pos, vel, w, r, m, in, occ, ii, ii + np, xi, touch,
+                                 wxi, wtouch, par, L, F1, 21);
+    const S theta = kin[6 * k], omega = kin[6 * k + 1], alpha = kin[6 * k + 2];
+    const V3<S> acc{kin[6 * k + 3], kin[6 * k + 4], kin[6 * k + 5]};
+    const S base = acc.y + pitch * alpha;
+    S a_c;
+    V3<S> hole = acc;
+    if (carrier) {
+      a_c = (s.f_p - par[kCarK] * z_new - par[kCarC] * zdot_half) / par[kCarM];
+      hole.y += a_c - base;
+    } else {
+      a_c = base;
+    }
+    const S w2 = omega * omega;
+    const S sph = sin(theta + angle), cph = cos(theta + angle);
+    for (int64_t i = 0; i < n; ++i) {
+      const S rx = pos[3 * i] + pitch, ry = pos[3 * i + 1];
+      S ax, ay;
+      if (frame == 0) {
+        ax = -g0 * sph + w2 * rx + alpha * ry + S(2) * omega * vel[3 * i + 1];
+        ay = -g0 * cph + w2 * ry - alpha * rx - S(2) * omega * vel[3 * i];
+      } else {
+        ax = w2 * rx;
+        ay = -g0 + w2 * ry;
+      }
+      S* f1 = F1 + 21 * i;
+      f1[15] = m[i] * (ax - hole.x);
+      f1[16] = m[i] * (ay - hole.y);
+      f1[17] = m[i] * (S(0) - hole.z);
+      f1[18] = 0;
+      f1[19] = 0;
+      f1[20] = frame == 0 ? in[i] * (-alpha) : S(0);
+    }
+
+    // 4. kick; the carrier
+    for (int64_t i = 0; i < n; ++i) {
+      const S* f = F1 + 21 * i;
+      const S im = inv[2 * i], ii_ = inv[2 * i + 1];
+      for (int c = 0; c < 3; ++c) {
+        vel[3 * i + c] += half_dt * (f[c] + f[3 + c] + f[6 + c] + f[15 + c]) * im;
+        w[3 * i + c] += half_dt * (f[9 + c] + f[12 + c] + f[18 + c]) * ii_;
+      }
+    }
+    if (carrier) {
+      sc[sZddot] = a_c - base;
+      sc[sZdot] = zdot_half + half_dt * sc[sZddot];
+      sc[sZ] = z_new;
+    } else {
+      sc[sZddot] = 0;
+      sc[sZdot] = zdot_half;
+    }
+
+    // the ledger: trapezoidal works of each force category over the step
+    S w_nd = 0, w_t = 0, w_roll = 0, w_body = 0;
+    for (int64_t i = 0; i < n; ++i) {
+      const S* a = F0 + 21 * i;
+      const S* c = F1 + 21 * i;
+      const S* d = dx.data() + 6 * i;
+      S nd = 0, t = 0, roll = 0, body = 0;
+      for (int q = 0; q < 3; ++q) {
+        nd += (a[3 + q] + c[3 + q]) * d[q];
+        t += (a[6 + q] + c[6 + q]) * d[q] + (a[9 + q] + c[9 + q]) * d[3 + q];
+        roll += (a[12 + q] + c[12 + q]) * d[3 + q];
+        body += (a[15 + q] + c[15 + q]) * d[q] + (a[18 + q] + c[18 + q]) * d[3 + q];
+      }
+      const S wt = weighted ? occ[i] : S(1);
+      w_nd += wt * nd;
+      w_t += wt * t;
+      w_roll += wt * roll;
+      w_body += wt * body;
+    }
+    sc[sDn] -= S(0.5) * w_nd;
+    sc[sDt] -= S(0.5) * w_t + (s.u_t - sc[sUt]);
+    sc[sDr] -= S(0.5) * w_roll;
+    sc[sWbody] += S(0.5) * w_body;
+    cnt[0] += s.new_pp;
+    cnt[1] += s.new_pw;
+    sc[sA2] += a_c * a_c * dt;
+    sc[sMaxOv] = std::max(sc[sMaxOv], s.max_ov);
+    sc[sUn] = s.u_n;
+    sc[sUt] = s.u_t;
+    std::swap(F0, F1);
+  }
+  if (F0 != F_out) std::copy_n(F0, n * 21, F_out);
+}
+
+// K velocity-Verlet steps (block_steps) for every member of a batch.
 template <ffi::DataType DT>
 ffi::Error Block(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> angvel_b,
                  ffi::Buffer<DT> forces_b, ffi::Buffer<DT> r_b, ffi::Buffer<DT> m_b,
@@ -406,124 +584,97 @@ ffi::Error Block(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> a
     const int32_t* ii = idx_b.typed_data() + b * 2 * np;
     const T* par = par_b.typed_data() + b * kNBlockPar;
     const T* kin = kin_b.typed_data() + b * nk * 6;
-    const T dt = par[kDt], half_dt = T(0.5) * par[kDt];
-    const T g0 = par[kGravity], pitch = par[kPitch], angle = par[kAngle];
-    Law<T> L{law, rolling != 0, T(eps_ov), T(eps_fr), par[kBeta], par[kMu], par[kMuRoll], dt,
-           active_cut<T>(eps_ov)};
-    T* F1 = scratch.data();  // all forces of the new instant (n, 21); swapped with F0 each step
-    T* const F_out = F0;
-    std::vector<T> dx(n * 6);          // displacements and rotations of the step
-    std::vector<T> inv(2 * n);         // 1/m, 1/I
-    for (int64_t i = 0; i < n; ++i) {
-      inv[2 * i] = T(1) / m[i];
-      inv[2 * i + 1] = T(1) / in[i];
-    }
+    block_steps<T>(n, np, nk, pos, vel, w, F0, scratch.data(), xi, touch, path, wxi, wtouch, sc,
+                   cnt, r, m, in, occ, ii, par, kin, law, rolling, eps_ov, eps_fr, frame, carrier,
+                   weighted);
+  }
+  return ffi::Error::Success();
+}
 
-    for (int64_t k = 0; k < nk; ++k) {
-      // 1-2. kick and drift
-      for (int64_t i = 0; i < n; ++i) {
-        const T* f = F0 + 21 * i;
-        const T im = inv[2 * i], ii_ = inv[2 * i + 1];
-        for (int c = 0; c < 3; ++c) {
-          T force = f[c] + f[3 + c] + f[6 + c] + f[15 + c];
-          T torque = f[9 + c] + f[12 + c] + f[18 + c];
-          vel[3 * i + c] += half_dt * force * im;
-          w[3 * i + c] += half_dt * torque * ii_;
-          dx[6 * i + c] = dt * vel[3 * i + c];
-          dx[6 * i + 3 + c] = dt * w[3 * i + c];
-          pos[3 * i + c] += dx[6 * i + c];
-        }
-        path[i] += norm(load(vel + 3 * i)) * dt;
-      }
-      sc[sT] += dt;
-      const T zdot_half = sc[sZdot] + half_dt * sc[sZddot];
-      const T z_new = sc[sZ] + dt * zdot_half;
+// The tangent of Block (forward mode): the same steps on dual numbers. Arguments: Block's 18,
+// then the tangents of its 14 floating inputs in order (pos, vel, angvel, forces, r, m, inertia,
+// occ, xi, path, wxi, scal, par, kin); results: the tangents of Block's 8 floating outputs
+// (pos, vel, angvel, forces, xi, path, wxi, scal). Linear in the tangents, so the Python side can
+// transpose it with the reference's VJP.
+template <typename T>
+void zip_into(std::vector<Dual<T>>& out, const T* v, const T* d, int64_t count) {
+  out.resize(count);
+  for (int64_t q = 0; q < count; ++q) out[q] = Dual<T>(v[q], d[q]);
+}
+template <typename T>
+void tangent_of(const std::vector<Dual<T>>& a, T* d) {
+  for (size_t q = 0; q < a.size(); ++q) d[q] = a[q].d;
+}
 
-      // 3. forces at the new instant
-      Sums<T> s = eval_contacts<T>(n, np, pos, vel, w, r, m, in, occ, ii, ii + np, xi, touch,
-                                   wxi, wtouch, par, L, F1, 21);
-      const T theta = kin[6 * k], omega = kin[6 * k + 1], alpha = kin[6 * k + 2];
-      const V3<T> acc{kin[6 * k + 3], kin[6 * k + 4], kin[6 * k + 5]};
-      const T base = acc.y + pitch * alpha;
-      T a_c;
-      V3<T> hole = acc;
-      if (carrier) {
-        a_c = (s.f_p - par[kCarK] * z_new - par[kCarC] * zdot_half) / par[kCarM];
-        hole.y += a_c - base;
-      } else {
-        a_c = base;
-      }
-      const T w2 = omega * omega;
-      const T sph = std::sin(theta + angle), cph = std::cos(theta + angle);
-      for (int64_t i = 0; i < n; ++i) {
-        const T rx = pos[3 * i] + pitch, ry = pos[3 * i + 1];
-        T ax, ay;
-        if (frame == 0) {
-          ax = -g0 * sph + w2 * rx + alpha * ry + T(2) * omega * vel[3 * i + 1];
-          ay = -g0 * cph + w2 * ry - alpha * rx - T(2) * omega * vel[3 * i];
-        } else {
-          ax = w2 * rx;
-          ay = -g0 + w2 * ry;
-        }
-        T* f1 = F1 + 21 * i;
-        f1[15] = m[i] * (ax - hole.x);
-        f1[16] = m[i] * (ay - hole.y);
-        f1[17] = m[i] * (T(0) - hole.z);
-        f1[18] = 0;
-        f1[19] = 0;
-        f1[20] = frame == 0 ? in[i] * (-alpha) : T(0);
-      }
-
-      // 4. kick; the carrier
-      for (int64_t i = 0; i < n; ++i) {
-        const T* f = F1 + 21 * i;
-        const T im = inv[2 * i], ii_ = inv[2 * i + 1];
-        for (int c = 0; c < 3; ++c) {
-          vel[3 * i + c] += half_dt * (f[c] + f[3 + c] + f[6 + c] + f[15 + c]) * im;
-          w[3 * i + c] += half_dt * (f[9 + c] + f[12 + c] + f[18 + c]) * ii_;
-        }
-      }
-      if (carrier) {
-        sc[sZddot] = a_c - base;
-        sc[sZdot] = zdot_half + half_dt * sc[sZddot];
-        sc[sZ] = z_new;
-      } else {
-        sc[sZddot] = 0;
-        sc[sZdot] = zdot_half;
-      }
-
-      // the ledger: trapezoidal works of each force category over the step
-      T w_nd = 0, w_t = 0, w_roll = 0, w_body = 0;
-      for (int64_t i = 0; i < n; ++i) {
-        const T* a = F0 + 21 * i;
-        const T* c = F1 + 21 * i;
-        const T* d = dx.data() + 6 * i;
-        T nd = 0, t = 0, roll = 0, body = 0;
-        for (int q = 0; q < 3; ++q) {
-          nd += (a[3 + q] + c[3 + q]) * d[q];
-          t += (a[6 + q] + c[6 + q]) * d[q] + (a[9 + q] + c[9 + q]) * d[3 + q];
-          roll += (a[12 + q] + c[12 + q]) * d[3 + q];
-          body += (a[15 + q] + c[15 + q]) * d[q] + (a[18 + q] + c[18 + q]) * d[3 + q];
-        }
-        const T wt = weighted ? occ[i] : T(1);
-        w_nd += wt * nd;
-        w_t += wt * t;
-        w_roll += wt * roll;
-        w_body += wt * body;
-      }
-      sc[sDn] -= T(0.5) * w_nd;
-      sc[sDt] -= T(0.5) * w_t + (s.u_t - sc[sUt]);
-      sc[sDr] -= T(0.5) * w_roll;
-      sc[sWbody] += T(0.5) * w_body;
-      cnt[0] += s.new_pp;
-      cnt[1] += s.new_pw;
-      sc[sA2] += a_c * a_c * dt;
-      sc[sMaxOv] = std::max(sc[sMaxOv], s.max_ov);
-      sc[sUn] = s.u_n;
-      sc[sUt] = s.u_t;
-      std::swap(F0, F1);
-    }
-    if (F0 != F_out) std::copy_n(F0, n * 21, F_out);
+template <ffi::DataType DT>
+ffi::Error BlockJvp(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> angvel_b,
+                    ffi::Buffer<DT> forces_b, ffi::Buffer<DT> r_b, ffi::Buffer<DT> m_b,
+                    ffi::Buffer<DT> inertia_b, ffi::Buffer<DT> occ_b, ffi::Buffer<ffi::S32> idx_b,
+                    ffi::Buffer<DT> xi_b, ffi::Buffer<ffi::PRED> touch_b, ffi::Buffer<DT> path_b,
+                    ffi::Buffer<DT> wxi_b, ffi::Buffer<ffi::PRED> wtouch_b, ffi::Buffer<DT> scal_b,
+                    ffi::Buffer<ffi::S32> cnt_b, ffi::Buffer<DT> par_b, ffi::Buffer<DT> kin_b,
+                    ffi::RemainingArgs tangents, ffi::ResultBuffer<DT> dpos_r,
+                    ffi::ResultBuffer<DT> dvel_r, ffi::ResultBuffer<DT> dangvel_r,
+                    ffi::ResultBuffer<DT> dforces_r, ffi::ResultBuffer<DT> dxi_r,
+                    ffi::ResultBuffer<DT> dpath_r, ffi::ResultBuffer<DT> dwxi_r,
+                    ffi::ResultBuffer<DT> dscal_r, int32_t law, int32_t rolling, double eps_ov,
+                    double eps_fr, int32_t frame, int32_t carrier, int32_t weighted) {
+  using T = ffi::NativeType<DT>;
+  using D = Dual<T>;
+  auto rdims = r_b.dimensions();
+  auto xdims = xi_b.dimensions();
+  auto kdims = kin_b.dimensions();
+  if (rdims.size() < 1 || xdims.size() < 2 || kdims.size() < 2)
+    return ffi::Error::InvalidArgument("bad ranks");
+  const int64_t n = rdims.back();
+  const int64_t np = xdims[xdims.size() - 2];
+  const int64_t nk = kdims[kdims.size() - 2];
+  if (n == 0) return ffi::Error::Success();
+  const int64_t nb = r_b.element_count() / n;
+  if (pos_b.element_count() != nb * n * 3 || forces_b.element_count() != nb * n * 21 ||
+      xi_b.element_count() != nb * np * 3 || idx_b.element_count() != nb * 2 * np ||
+      par_b.element_count() != nb * kNBlockPar || kin_b.element_count() != nb * nk * 6 ||
+      scal_b.element_count() != nb * kNScal || cnt_b.element_count() != nb * 2 ||
+      occ_b.element_count() != nb * n || wxi_b.element_count() != nb * n * 9)
+    return ffi::Error::InvalidArgument("gearpd block jvp: inconsistent shapes");
+  const ffi::Buffer<DT>* primal[14] = {&pos_b, &vel_b, &angvel_b, &forces_b, &r_b,    &m_b,   &inertia_b,
+                                       &occ_b, &xi_b,  &path_b,   &wxi_b,    &scal_b, &par_b, &kin_b};
+  const T* tan[14];
+  if (tangents.size() != 14) return ffi::Error::InvalidArgument("gearpd block jvp: expected 14 tangents");
+  for (int q = 0; q < 14; ++q) {
+    auto t = tangents.get<ffi::Buffer<DT>>(q);
+    if (!t.has_value()) return t.error();
+    if (t->element_count() != primal[q]->element_count())
+      return ffi::Error::InvalidArgument("gearpd block jvp: a tangent's shape differs from its primal's");
+    tan[q] = t->typed_data();
+  }
+  std::vector<D> pos, vel, w, F0, xi, path, wxi, sc, r, m, in, occ, par, kin;
+  std::vector<D> scratch(n * 21);
+  std::vector<char> touch(np), wtouch(n * 3);
+  std::vector<int32_t> cnt(2);
+  for (int64_t b = 0; b < nb; ++b) {
+    auto z = [&](std::vector<D>& out, int q, int64_t per) {
+      zip_into(out, primal[q]->typed_data() + b * per, tan[q] + b * per, per);
+    };
+    z(pos, 0, n * 3); z(vel, 1, n * 3); z(w, 2, n * 3); z(F0, 3, n * 21); z(r, 4, n); z(m, 5, n);
+    z(in, 6, n); z(occ, 7, n); z(xi, 8, np * 3); z(path, 9, n); z(wxi, 10, n * 9);
+    z(sc, 11, kNScal); z(par, 12, kNBlockPar); z(kin, 13, nk * 6);
+    std::copy_n(touch_b.typed_data() + b * np, np, reinterpret_cast<bool*>(touch.data()));
+    std::copy_n(wtouch_b.typed_data() + b * n * 3, n * 3, reinterpret_cast<bool*>(wtouch.data()));
+    std::copy_n(cnt_b.typed_data() + b * 2, 2, cnt.data());
+    block_steps<D>(n, np, nk, pos.data(), vel.data(), w.data(), F0.data(), scratch.data(),
+                   xi.data(), reinterpret_cast<bool*>(touch.data()), path.data(), wxi.data(),
+                   reinterpret_cast<bool*>(wtouch.data()), sc.data(), cnt.data(), r.data(),
+                   m.data(), in.data(), occ.data(), idx_b.typed_data() + b * 2 * np, par.data(),
+                   kin.data(), law, rolling, eps_ov, eps_fr, frame, carrier, weighted);
+    tangent_of(pos, dpos_r->typed_data() + b * n * 3);
+    tangent_of(vel, dvel_r->typed_data() + b * n * 3);
+    tangent_of(w, dangvel_r->typed_data() + b * n * 3);
+    tangent_of(F0, dforces_r->typed_data() + b * n * 21);
+    tangent_of(xi, dxi_r->typed_data() + b * np * 3);
+    tangent_of(path, dpath_r->typed_data() + b * n);
+    tangent_of(wxi, dwxi_r->typed_data() + b * n * 9);
+    tangent_of(sc, dscal_r->typed_data() + b * kNScal);
   }
   return ffi::Error::Success();
 }
@@ -706,6 +857,46 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdContactsF32, Contacts<ffi::F32>, GEARPD_BIND
 
 XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdBlockF64, Block<ffi::F64>, GEARPD_BIND_BLOCK(ffi::F64));
 XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdBlockF32, Block<ffi::F32>, GEARPD_BIND_BLOCK(ffi::F32));
+
+#define GEARPD_BIND_BLOCK_JVP(DT)                                                             \
+  ffi::Ffi::Bind()                                                                            \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<ffi::S32>>()                                                           \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<ffi::PRED>>()                                                          \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<ffi::PRED>>()                                                          \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<ffi::S32>>()                                                           \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<DT>>()                                                                 \
+      .RemainingArgs()                                                                        \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Attr<int32_t>("law")                                                                   \
+      .Attr<int32_t>("rolling")                                                               \
+      .Attr<double>("eps_overlap")                                                            \
+      .Attr<double>("eps_friction")                                                           \
+      .Attr<int32_t>("frame")                                                                 \
+      .Attr<int32_t>("carrier")                                                               \
+      .Attr<int32_t>("weighted")
+
+XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdBlockJvpF64, BlockJvp<ffi::F64>, GEARPD_BIND_BLOCK_JVP(ffi::F64));
+XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdBlockJvpF32, BlockJvp<ffi::F32>, GEARPD_BIND_BLOCK_JVP(ffi::F32));
 
 #define GEARPD_BIND_REBUILD(DT)                                                               \
   ffi::Ffi::Bind()                                                                            \
