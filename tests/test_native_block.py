@@ -125,9 +125,10 @@ def test_native_tangent_equals_reference_jvp():
 
     x0 = (jnp.asarray(0.7), jnp.asarray(1.0), jnp.asarray(0.3))
     t = (jnp.asarray(1.0), jnp.asarray(0.01), jnp.asarray(0.5))
-    jvp = jax.jit(lambda x, t, mdl: jax.jvp(lambda q: run(q, mdl), (x,), (t,)), static_argnums=2)
-    (pa, ta), (pb, tb) = jvp(x0, t, nat), jvp(x0, t, ref)
-    _compare(pa, pb, 1e-8)
+    jvp_nat = jax.jit(lambda x, t: jax.jvp(lambda q: run(q, nat), (x,), (t,)))
+    jvp_ref = jax.jit(lambda x, t: jax.jvp(lambda q: run(q, ref), (x,), (t,)))
+    (pa, ta), (pb, tb) = jvp_nat(x0, t), jvp_ref(x0, t)
+    _compare(pa[1], pb[1], 1e-8)  # the records (the jax-md neighbour list orders its slots differently)
     fa, fb = _float_leaves(ta), _float_leaves(tb)
     assert len(fa) == len(fb) and any(np.max(np.abs(y)) > 0 for y in fb)
     for x, y in zip(fa, fb):
@@ -136,7 +137,7 @@ def test_native_tangent_equals_reference_jvp():
     es = jnp.array([0.5, 0.9])
     vj = jax.jit(jax.vmap(lambda e: jax.jvp(lambda q: run(q, nat), ((e, x0[1], x0[2]),), (t,))[1]))(es)
     for q, e in enumerate(es):
-        one = jvp((e, x0[1], x0[2]), t, ref)[1]
+        one = jvp_ref((e, x0[1], x0[2]), t)[1]
         for x, y in zip(_float_leaves(jax.tree.map(lambda a: a[q], vj)), _float_leaves(one)):
             _close(x, y)
 

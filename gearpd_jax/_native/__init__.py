@@ -24,7 +24,7 @@ import tempfile
 import warnings
 
 _SRC = os.path.join(os.path.dirname(__file__), "contacts.cc")
-_FLAGS = ["-O3", "-march=native", "-std=c++17", "-shared", "-fPIC", "-w"]
+_FLAGS = ["-O3", "-march=native", "-fno-math-errno", "-std=c++17", "-shared", "-fPIC", "-w"]
 KERNELS = ("Contacts", "Block", "BlockJvp", "Rebuild")  # handler symbols Gearpd<Kernel>F64 / F32
 
 

@@ -110,9 +110,10 @@ inline T smooth_relu(T x, T eps) {
   return eps * (std::max(u, T(0)) + log1p(exp(-fabs(u))));
 }
 template <typename T>
-inline T smooth_sat(T x, T eps) {
+inline T sat_m0(T eps) { return T(0.5) * (T(1) - sqrt(T(1) + eps * eps)); }
+template <typename T>
+inline T smooth_sat(T x, T eps, T m0) {  // m0 = sat_m0(eps), hoisted out of the contact loop
   if (eps == 0) return std::min(x, T(1));
-  T m0 = T(0.5) * (T(1) - sqrt(T(1) + eps * eps));
   T m = T(0.5) * (x + T(1) - sqrt((x - T(1)) * (x - T(1)) + eps * eps));
   return (m - m0) / (T(1) - m0);
 }
@@ -128,6 +129,7 @@ struct Law {
   bool rolling;
   T eps_ov, eps_fr, beta, mu, mu_roll, dt;
   T cut;  // a contact is active (keeps its history, exerts force) for delta > cut
+  T m0;   // sat_m0(eps_fr)
 };
 
 // AbstractContactLaw: active = delta > -30 eps with overlap smoothing, delta > 0 without.
@@ -143,7 +145,7 @@ struct Out {
 
 // AbstractContactLaw.__call__ for one contact.
 template <typename T>
-inline Out<T> contact(const Law<T>& L, const Props<T>& p, T delta, V3<T> n, V3<T> v_rel,
+__attribute__((always_inline)) inline Out<T> contact(const Law<T>& L, const Props<T>& p, T delta, V3<T> n, V3<T> v_rel,
                       V3<T> w_rel, V3<T> xi) {
   Out<T> o;
   T d = smooth_relu(delta, L.eps_ov);
@@ -183,7 +185,7 @@ inline Out<T> contact(const Law<T>& L, const Props<T>& p, T delta, V3<T> n, V3<T
   T ftm = norm(f_trial);
   T limit = L.mu * std::max(fn, T(0));
   T x = safe_div(ftm, limit);
-  T lam = ftm > 0 ? safe_div(limit * smooth_sat(x, L.eps_fr), ftm) : T(1);
+  T lam = ftm > 0 ? safe_div(limit * smooth_sat(x, L.eps_fr, L.m0), ftm) : T(1);
   if (!(limit > 0)) lam = 0;
   V3<T> f_t = lam * f_trial;
   o.xi = o.active ? lam * xi_trial : V3<T>{0, 0, 0};
@@ -193,7 +195,7 @@ inline Out<T> contact(const Law<T>& L, const Props<T>& p, T delta, V3<T> n, V3<T
   if (L.rolling && L.mu_roll != 0) {  // mu_roll = 0: the reference's torque is exactly zero
     T w_norm = norm(w_rel);
     T cap = L.mu_roll * p.r_eff * std::max(fn, T(0));
-    T mag = cap * smooth_sat(safe_div(p.i_eff * w_norm / L.dt, cap), L.eps_fr);
+    T mag = cap * smooth_sat(safe_div(p.i_eff * w_norm / L.dt, cap), L.eps_fr, L.m0);
     tq = T(-1) * (mag * safe_div(T(1), w_norm)) * w_rel;
   }
   if (o.active) {
@@ -229,7 +231,8 @@ Sums<T> eval_contacts(int64_t n, int64_t np, const T* pos, const T* vel, const T
                       const T* m, const T* in, const T* occ, const int32_t* ii, const int32_t* jj,
                       T* xi, bool* touch, T* wxi, bool* wtouch, const T* par, const Law<T>& L,
                       T* F, int64_t stride = 15) {
-  for (int64_t i = 0; i < n; ++i) std::fill(F + stride * i, F + stride * i + 15, T(0));
+  // one contiguous fill (the block overwrites the body-force columns 15-20 afterwards)
+  std::fill(F, F + stride * n, T(0));
   Sums<T> s{0, 0, 0, 0, 0, 0};
   T f_wall_y = 0;
 
@@ -368,7 +371,7 @@ ffi::Error Contacts(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT
     std::copy_n(wtouch_b.typed_data() + b * n * 3, n * 3, wtouch_o);
     const int32_t* ii = idx_b.typed_data() + b * 2 * np;
     Law<T> L{law, rolling != 0, T(eps_ov), T(eps_fr), par[kBeta], par[kMu], par[kMuRoll], par[kDt],
-           active_cut<T>(eps_ov)};
+           active_cut<T>(eps_ov), sat_m0(T(eps_fr))};
     Sums<T> s = eval_contacts<T>(
         n, np, pos_b.typed_data() + b * n * 3, vel_b.typed_data() + b * n * 3,
         angvel_b.typed_data() + b * n * 3, r_b.typed_data() + b * n, m_b.typed_data() + b * n,
@@ -405,7 +408,7 @@ void block_steps(int64_t n, int64_t np, int64_t nk, S* pos, S* vel, S* w, S* F0,
   const S dt = par[kDt], half_dt = S(0.5) * par[kDt];
   const S g0 = par[kGravity], pitch = par[kPitch], angle = par[kAngle];
   Law<S> L{law, rolling != 0, S(eps_ov), S(eps_fr), par[kBeta], par[kMu], par[kMuRoll], dt,
-         active_cut<S>(eps_ov)};
+         active_cut<S>(eps_ov), sat_m0(S(eps_fr))};
   std::vector<S> dx(n * 6);          // displacements and rotations of the step
   std::vector<S> inv(2 * n);         // 1/m, 1/I
   for (int64_t i = 0; i < n; ++i) {
