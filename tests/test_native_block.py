@@ -112,19 +112,20 @@ def _close(x, y, tol=1e-8):
 
 def test_native_tangent_equals_reference_jvp():
     """tangent="native" (the block on dual numbers in C++) gives the jvp of the JAX steps: every
-    output's tangent, through rebuilds, for restitution, radius and friction at once; and under
-    vmap. Reverse mode keeps the reference (tested above)."""
+    output's tangent, through rebuilds, for restitution, radius and friction at once; jacfwd (the
+    directions as lanes of one dual pass) contracts to the same tangent; and under vmap. Reverse
+    mode keeps the reference (tested above)."""
     model, s = _case(carrier=False, occupancy=True)
     nat = dataclasses.replace(model, kernel="native", tangent="native")
     ref = dataclasses.replace(model, kernel="jax")
 
-    def run(x, mdl):
-        e, r, mu = x
-        mdl = eqx.tree_at(lambda m: (m.restitution, m.radius, m.friction), mdl, (e, mdl.radius * r, mu))
+    def run(x, mdl):  # x = (restitution, radius scale, friction)
+        mdl = eqx.tree_at(lambda m: (m.restitution, m.radius, m.friction), mdl,
+                          (x[0], mdl.radius * x[1], x[2]))
         return run_blocks(mdl, s, 3)
 
-    x0 = (jnp.asarray(0.7), jnp.asarray(1.0), jnp.asarray(0.3))
-    t = (jnp.asarray(1.0), jnp.asarray(0.01), jnp.asarray(0.5))
+    x0 = jnp.array([0.7, 1.0, 0.3])
+    t = jnp.array([1.0, 0.01, 0.5])
     jvp_nat = jax.jit(lambda x, t: jax.jvp(lambda q: run(q, nat), (x,), (t,)))
     jvp_ref = jax.jit(lambda x, t: jax.jvp(lambda q: run(q, ref), (x,), (t,)))
     (pa, ta), (pb, tb) = jvp_nat(x0, t), jvp_ref(x0, t)
@@ -133,11 +134,17 @@ def test_native_tangent_equals_reference_jvp():
     assert len(fa) == len(fb) and any(np.max(np.abs(y)) > 0 for y in fb)
     for x, y in zip(fa, fb):
         _close(x, y)
+    def records(q):
+        return [r for r in jax.tree.leaves(run(q, nat)[1]) if jnp.issubdtype(r.dtype, jnp.inexact)]
+
+    jac = jax.jit(jax.jacfwd(records))(x0)  # 3 lanes, one dual pass per block
+    for x, y in zip(jac, _float_leaves(tb[1]), strict=True):
+        _close(np.asarray(x) @ np.asarray(t), y)
     # batched: vmap over the restitution, native tangents in the batched FFI call
     es = jnp.array([0.5, 0.9])
-    vj = jax.jit(jax.vmap(lambda e: jax.jvp(lambda q: run(q, nat), ((e, x0[1], x0[2]),), (t,))[1]))(es)
+    vj = jax.jit(jax.vmap(lambda e: jax.jvp(lambda q: run(q, nat), (x0.at[0].set(e),), (t,))[1]))(es)
     for q, e in enumerate(es):
-        one = jvp_ref((e, x0[1], x0[2]), t)[1]
+        one = jvp_ref(x0.at[0].set(e), t)[1]
         for x, y in zip(_float_leaves(jax.tree.map(lambda a: a[q], vj)), _float_leaves(one)):
             _close(x, y)
 
