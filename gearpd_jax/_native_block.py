@@ -4,9 +4,20 @@
 rebuilds. With the native kernel the whole block — kicks, drift, contacts, body forces, the
 carrier, the energy ledger — is one FFI call (``Block`` in ``_native/contacts.cc``), so XLA's
 per-step kernels are gone. Its specification is the JAX step (:func:`gearpd_jax._integrate.step`
-``rebuild_every`` times with ``kernel="jax"``), and the block is a ``jax.custom_jvp`` whose tangent
-rule differentiates that JAX block: forward rollouts run native, ``jvp``/``grad`` (and
-checkpointing, ``vmap``) behave exactly as with the JAX kernel.
+``rebuild_every`` times with ``kernel="jax"``), and the block is a ``jax.custom_jvp``. Its tangent
+rule, by ``Model.tangent``:
+
+* ``"reference"`` (default): the jvp of that JAX block, so ``jvp``/``grad`` (and checkpointing,
+  ``vmap``) behave exactly as with the JAX kernel, at the JAX kernel's cost (~100x a native
+  forward run);
+* ``"native"``: ``BlockJvp``, the same C++ steps on dual numbers (the tangent of every output,
+  branches on the primals as in JAX's jvp), ~2.5x a forward run per direction (the primal block
+  runs separately: a primal taken from the dual call would come out batched under ``jacfwd``'s
+  vmap of tangents, which JAX rejects); forward mode
+  only (``jvp``, ``jacfwd``, ``vmap`` of them): JAX cannot transpose an FFI call, so ``grad`` /
+  ``vjp`` need ``"reference"``. (``jax.custom_derivatives.linear_call`` would give the native
+  tangent a reference transpose, but JAX has no vmap rule for it, and with one registered here
+  grad-of-vmap-of-scan still failed; not used.)
 
 The frame's kinematics (θ, ω, α, a_hole) at the block's step times are tabulated in JAX first,
 so any :class:`~gearpd_jax.AbstractExcitation` works unchanged.
