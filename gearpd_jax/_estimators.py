@@ -7,9 +7,11 @@ cost in simulation-equivalents (one ensemble forward evaluation of one design = 
 windowed costs are measured wall-clock ratios).
 
 * ``reverse`` / ``forward`` — exact pathwise derivative of the whole rollout (reverse mode with
-  block checkpointing, or forward-mode ``jvp``). Exact for the simulated rollout, and *useful only on
-  short horizons* (about 1 ms of dense-bed contact dynamics; beyond that the tangent of the chaotic
-  bed grows exponentially, see issue 4). The tool for calibrating contact parameters on impacts.
+  block checkpointing, or forward-mode ``jvp``; forward mode and ``windowed`` run the native
+  kernel's C++ dual-number block, ``Model.tangent="native"``, ~2.5 forward runs per variable).
+  Exact for the simulated rollout, and *useful only on short horizons* (about 1 ms of dense-bed
+  contact dynamics; beyond that the tangent of the chaotic bed grows exponentially, see issue 4).
+  The tool for calibrating contact parameters on impacts.
 * ``fd`` — central finite differences of the ensemble mean with common random packings (the same
   seeds and initial positions on both sides, one slot set for the stencil); the standard error is
   that of the per-seed paired differences. Unbiased up to O(h²) for the ensemble-mean objective at
@@ -34,6 +36,7 @@ windowed costs are measured wall-clock ratios).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from typing import NamedTuple
@@ -119,13 +122,19 @@ def _forward_time(prep: Prepared, x):
     return _FWD_TIME[key]
 
 
+def _forward_mode(prep: Prepared) -> Prepared:
+    """The same set-up with native tangents (the C++ dual-number block; forward mode only)."""
+    return prep._replace(model=dataclasses.replace(prep.model, tangent="native"))
+
+
 def _autodiff(spec, x, vary, mode, prep=None):
     x = jnp.asarray(x, float)
     prep = prep if prep is not None else prepare(spec, [_design_tuple(x)])
     idx = jnp.asarray([INDEX[v] for v in vary])
+    fprep = prep if mode == "reverse" else _forward_mode(prep)
 
     def f(xv):
-        return mean_objective(prep, x.at[idx].set(xv))
+        return mean_objective(fprep, x.at[idx].set(xv))
 
     xv = x[idx]
     if mode == "reverse":
@@ -277,9 +286,11 @@ def _windowed(spec, x, vary, window_blocks=10, windows=4, prep=None):
     settled = eqx.filter_jit(settled_states)
     advance = eqx.filter_jit(advance_states)
 
+    fprep = _forward_mode(prep)
+
     @eqx.filter_jit
     def window_grad(x, states):
-        return jax.jacfwd(lambda xv: window_objective(prep, x.at[idx].set(xv), states,
+        return jax.jacfwd(lambda xv: window_objective(fprep, x.at[idx].set(xv), states,
                                                       window_blocks, False))(x[idx])  # (S, k)
 
     s0 = settled(prep, x)

@@ -39,6 +39,11 @@ def test_short_horizon_autodiff_fd_forward_reverse_and_vmap(settled):
     g_rev = np.asarray(eqx.filter_jit(jax.grad(f))(x))
     g_fwd = np.asarray(eqx.filter_jit(jax.jacfwd(f))(x))
     np.testing.assert_allclose(g_fwd, g_rev, rtol=1e-8, atol=1e-14 * abs(val))
+    # forward mode as the estimators run it: the native dual-number tangent (native kernel only)
+    fprep = E._forward_mode(prep)
+    g_nat = np.asarray(eqx.filter_jit(jax.jacfwd(
+        lambda xx: jnp.mean(E.window_objective(fprep, xx, states, BLOCKS))))(x))
+    np.testing.assert_allclose(g_nat, g_rev, rtol=1e-8, atol=1e-14 * abs(val))
     assert g_rev[2] < 0  # more elastic → less dissipated
     assert g_rev[0] != 0
     for k, h_rel, tol in ((0, 1e-6, 5e-2), (2, 1e-5, 1e-3)):
