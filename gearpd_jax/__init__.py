@@ -31,8 +31,9 @@ Public API (all SI units unless a name says otherwise):
   :func:`plot_dissipation_history` (Fig. 16), :func:`plot_collision_counts` (Fig. 17),
   :func:`plot_dissipation_sweep` (Figs. 18–19), :func:`plot_dissipation_split`,
   :func:`plot_damping_effect` (Eq. 17), :func:`plot_search` (the optimum search against the
-  brute-force sweep), and :func:`aggregate` (ensemble mean and standard error
-  of result summaries);
+  brute-force sweep), :func:`plot_sweep_table` and :func:`plot_design_map` (from
+  :func:`read_sweep_csv` rows; :func:`sweep_optimum`: best diameter per speed or load with its
+  statistical tie), and :func:`aggregate` (ensemble mean and standard error of result summaries);
 * outputs: :func:`write_outputs` (result.json, energy.csv, VTK snapshots),
   :func:`write_vtk` (one legacy-VTK particle snapshot for ParaView).
 """
@@ -102,6 +103,7 @@ from ._plot import (  # noqa: E402
     plot_collision_counts as plot_collision_counts,
     plot_damping_effect as plot_damping_effect,
     plot_dissipation_history as plot_dissipation_history,
+    plot_design_map as plot_design_map,
     plot_dissipation_split as plot_dissipation_split,
     plot_dissipation_sweep as plot_dissipation_sweep,
     plot_gear_dynamics as plot_gear_dynamics,
@@ -112,6 +114,7 @@ from ._plot import (  # noqa: E402
     plot_search as plot_search,
     plot_sweep_table as plot_sweep_table,
     read_sweep_csv as read_sweep_csv,
+    sweep_optimum as sweep_optimum,
 )
 from ._packing import particle_count as particle_count, random_packing as random_packing  # noqa: E402
 from ._torsional import (  # noqa: E402

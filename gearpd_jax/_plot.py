@@ -5,6 +5,8 @@ Each function returns a matplotlib ``Figure`` and draws SI quantities with their
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -647,6 +649,93 @@ def read_sweep_csv(path) -> list[dict]:
                     parsed[k] = v
             out.append(parsed)
     return out
+
+
+def sweep_optimum(rows, by: str = "rpm", *, z: float = 2.0) -> list[dict]:
+    """The best diameter of each ``by`` group of ``gearpd sweep`` rows, with its statistical tie.
+
+    Per group (each speed, or each load class) the diameter with the largest dissipation per
+    mesh period, and the *tied set*: every diameter whose mean is within ``z`` combined standard
+    errors of the best, ``best − E_d < z √(se_best² + se_d²)`` — diameters the ensemble cannot
+    tell apart from the optimum. Rows without a result (infeasible designs) are left out.
+
+    Args:
+        rows: dicts with ``diameter_mm``, ``by``, ``dissipated_per_cycle_J`` (J) and
+            ``stderr_per_cycle_J`` (:func:`read_sweep_csv`).
+        by: the grouping key (``"rpm"``, ``"load_class"``, …).
+        z: the tie threshold in combined standard errors (> 0).
+
+    Returns:
+        ``[{by: value, "optimum_diameter_mm", "dissipated_per_cycle_J", "stderr_per_cycle_J",
+        "tied_mm": [diameters], "diameters_mm": [all diameters of the group]}, …]`` sorted by
+        ``by``.
+    """
+    if not z > 0:
+        raise ValueError(f"z: expected a positive number of standard errors, got {z!r}")
+    groups: dict = {}
+    for r in rows:
+        if r.get("dissipated_per_cycle_J") is None:
+            continue
+        if by not in r or "diameter_mm" not in r:
+            raise ValueError(f"rows: a row lacks {by!r} or 'diameter_mm': {sorted(r)}")
+        groups.setdefault(r[by], []).append(r)
+    if not groups:
+        raise ValueError("rows: no row with a dissipation result")
+    out = []
+    for g in sorted(groups):
+        rs = sorted(groups[g], key=lambda r: r["diameter_mm"])
+        e = np.array([r["dissipated_per_cycle_J"] for r in rs], float)
+        se = np.array([r.get("stderr_per_cycle_J") or 0.0 for r in rs], float)
+        i = int(np.argmax(e))
+        tied = [rs[k]["diameter_mm"] for k in range(len(rs))
+                if e[i] - e[k] < z * math.hypot(se[i], se[k]) or k == i]
+        out.append({by: g, "optimum_diameter_mm": rs[i]["diameter_mm"],
+                    "dissipated_per_cycle_J": float(e[i]), "stderr_per_cycle_J": float(se[i]),
+                    "tied_mm": tied, "diameters_mm": [r["diameter_mm"] for r in rs]})
+    return out
+
+
+def plot_design_map(panels: dict, *, z: float = 2.0, paper: bool = True):
+    """Optimum diameter against speed and load — the design map (notebook 05).
+
+    Args:
+        panels: ``{by: rows}``, e.g. ``{"rpm": speed-sweep rows, "load_class": load rows}``
+            (:func:`read_sweep_csv`); one panel per entry.
+        z: tie threshold of :func:`sweep_optimum`.
+        paper: shade the paper's optimum band (4–5 mm).
+
+    Each panel: the best diameter (filled marker) and the diameters tied with it within ``z``
+    combined standard errors (small open markers joined by a bar) — where the bar is long the
+    ensemble does not resolve the optimum.
+    """
+    import matplotlib.pyplot as plt
+
+    from . import _paper
+
+    if not panels:
+        raise ValueError("panels: expected at least one {by: rows} entry")
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 3.9),
+                             constrained_layout=True, squeeze=False)
+    for ax, (by, rows) in zip(axes[0], panels.items()):
+        opt = sweep_optimum(rows, by, z=z)
+        xs = [o[by] for o in opt]
+        for o in opt:
+            ax.plot([o[by]] * 2, [min(o["tied_mm"]), max(o["tied_mm"])], color="C0", lw=6,
+                    alpha=0.25, solid_capstyle="butt")
+            ax.plot([o[by]] * len(o["tied_mm"]), o["tied_mm"], "o", mfc="none", color="C0", ms=5)
+        ax.plot(xs, [o["optimum_diameter_mm"] for o in opt], "o-", color="C0", ms=8,
+                label="best diameter (largest mean)")
+        ax.plot([], [], color="C0", lw=6, alpha=0.25, label=f"tied within {z:g} s.e.")
+        if paper:
+            lo, hi = _paper.DEM_OPTIMUM_DIAMETER_MM
+            ax.axhspan(lo, hi, color="C3", alpha=0.1, label="paper's optimum (4–5 mm)")
+        allds = sorted({d for o in opt for d in o["diameters_mm"]})
+        ax.set(xlabel=_label(by), ylabel="optimum particle diameter (mm)",
+               ylim=(min(allds) - 0.5, max(allds) + 0.5), xticks=xs,
+               title=f"optimum diameter vs {_label(by).split(' (')[0]}")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    return fig
 
 
 def plot_sweep_table(rows, *, x: str = "diameter_mm", by: str | None = "load_class",

@@ -14,20 +14,26 @@
 # and `--compare-bruteforce` sweeps the same objective over a diameter grid with the same model
 # and ensemble.
 #
-# **Recorded run** (issue 4's done-criterion (a) on a reduced case; the full 15 × 30 mm hole does
-# not fit this machine): 600 rpm, load class 4, gear excitation (`physical` preset), one 15 × 10 mm
-# hole, ψ = 0.6, e = 0.7, seeds 0 and 1, 2 ms settling, one mesh period measured, grid 1–9 mm:
+# **Recorded run** (issue 4's done-criterion (a) at full size): 600 rpm, load class 4, gear
+# excitation, one 15 × 30 mm hole, ψ = 0.6, e = 0.7, seeds 0 and 1, 5 ms settling, 10 ms
+# measured, grid 1–9 mm, three starts (5, 2.6 and 7.4 mm), box coordinates:
 #
 #     gearpd optimize --rpm 600 --load-class 4 --compare-bruteforce --grid-mm 1:9:1 --json \
-#         --out DIR --hole-depth-mm 10 --seeds 2 --settle 0.002 --duration 0.0041667
+#         --out DIR --seeds 2 --settle 0.005 --duration 0.01 --starts 3 --transform box
 #
-# 25.8 min on the shared 2-core machine (the 1 mm case alone 14 min). Its result object and
-# iterates are stored in `benchmarks/results/criterion_a.json`; this notebook draws them.
+# 29.2 min on the 2-core machine (search 1 396 s, brute force 348 s; the 1 mm point alone 242 s
+# per evaluation). Its `result.json` and `iterates.jsonl` are stored in
+# `benchmarks/results/criterion_a_full/`; this notebook draws them.
 #
-# **Quick setting** (`GEARPD_QUICK=1`, the tests): the recorded run only (no simulation).
-# **Full setting**: set `GEARPD_OPTIMIZE_OUT` to the `--out` directory of your own
-# `gearpd optimize --compare-bruteforce` run to draw that one instead (`result.json`,
-# `iterates.jsonl`).
+# **Design map**: the optimum diameter against speed (load class 4) and against load class
+# (600 rpm) from the full-size design study's sweeps (`benchmarks/results/study/*.csv`, written by
+# `python benchmarks/study.py` — `gearpd sweep` at 2 seeds, 5 + 10 ms; commands and wall times in
+# `docs/results.md` §4b), with the diameters the 2-seed ensemble cannot tell apart from the best.
+#
+# **Quick setting** (`GEARPD_QUICK=1`, the tests): the recorded run and the stored sweeps only (no
+# simulation). **Full setting**: set `GEARPD_OPTIMIZE_OUT` to the `--out` directory of your own
+# `gearpd optimize --compare-bruteforce` run and `GEARPD_STUDY_DIR` to the directory of your own
+# sweeps to draw those instead (same run times as above).
 
 # %%
 import json
@@ -47,9 +53,12 @@ if out_dir:
     iterates = [json.loads(line) for line in pathlib.Path(out_dir, "iterates.jsonl").read_text().splitlines() if line.strip()]
     label = f"run in {out_dir}"
 else:
-    recorded = json.loads((ROOT / "benchmarks" / "results" / "criterion_a.json").read_text())
-    result, iterates = recorded["result"], recorded["iterates"]
-    label = "recorded run: " + recorded["case"]["hole_mm"] + f", seeds {recorded['case']['seeds']}"
+    rec = ROOT / "benchmarks" / "results" / "criterion_a_full"
+    result = json.loads((rec / "result.json").read_text())
+    iterates = [json.loads(line) for line in (rec / "iterates.jsonl").read_text().splitlines()
+                if line.strip()]
+    label = f"recorded run: 15 × 30 mm hole, {result['seeds']} seeds, {result['settle_s'] * 1e3:g} + " \
+            f"{result['duration_s'] * 1e3:g} ms"
 
 # %% [markdown]
 # ## The trajectory over the dissipation landscape
@@ -88,3 +97,33 @@ se = (a["stderr_per_cycle_J"] ** 2 + b["stderr_per_cycle_J"] ** 2) ** 0.5
 print(f"best {a['diameter_mm']} mm vs runner-up {b['diameter_mm']} mm: gap {gap:.2e} J, combined SE {se:.2e} J "
       f"-> {'resolved' if gap > 2 * se else 'NOT resolved (more seeds / longer windows needed)'}")
 assert gap >= 0 and se >= 0
+
+# %% [markdown]
+# ## Design map: the optimum diameter against speed and load
+#
+# Each point is the grid diameter with the largest ensemble-mean dissipation per mesh period;
+# the bar joins the diameters within two combined standard errors of it (`gp.sweep_optimum`).
+# Where the bar spans most of the grid the 2-seed ensemble does not resolve the optimum at that
+# operating point: read those speeds as "flat" rather than as an optimum.
+
+# %%
+import glob  # noqa: E402
+
+study = pathlib.Path(os.environ.get("GEARPD_STUDY_DIR", ROOT / "benchmarks" / "results" / "study"))
+# class 4: the speed sweep, and the 1 mm case at 600 rpm where it was run on its own
+speed_rows = [r for f in ("lc4_600rpm_1mm.csv", "rpm_sweep_lc4.csv") if (study / f).exists()
+              for r in gp.read_sweep_csv(study / f)]
+speed_rows = list({(r["rpm"], r["diameter_mm"]): r for r in speed_rows}.values())  # later file wins
+load_rows = [r for f in sorted(glob.glob(str(study / "lc*_600rpm*.csv"))) for r in gp.read_sweep_csv(f)]
+load_rows += [r for r in speed_rows if r["rpm"] == 600.0 and r["load_class"] == 4.0]
+# one row per (load class, diameter): the 600 rpm class-4 rows can be in both files
+load_rows = list({(r["load_class"], r["diameter_mm"]): r for r in load_rows}.values())
+fig = gp.plot_design_map({"rpm": speed_rows, "load_class": load_rows})
+fig.savefig(FIGURES / "05_design_map.png", dpi=120)
+for by, rows in (("rpm", speed_rows), ("load_class", load_rows)):
+    for o in gp.sweep_optimum(rows, by):
+        print(f"{by} {o[by]:g}: best {o['optimum_diameter_mm']:g} mm "
+              f"({o['dissipated_per_cycle_J']:.3e} ± {o['stderr_per_cycle_J']:.1e} J), tied: "
+              f"{', '.join(f'{d:g}' for d in o['tied_mm'])} mm "
+              f"(grid {min(o['diameters_mm']):g}–{max(o['diameters_mm']):g} mm)")
+        assert o["optimum_diameter_mm"] in o["tied_mm"]

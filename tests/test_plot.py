@@ -299,3 +299,29 @@ def test_sweep_table_reads_the_csv_and_draws_one_curve_per_class(tmp_path):
     assert "load class 4" in [t.get_text() for t in ax.get_legend().get_texts()]
     with pytest.raises(ValueError, match="rows"):
         gp.plot_sweep_table(rows[-1:])
+
+
+def test_sweep_optimum_picks_the_best_diameter_and_its_statistical_tie():
+    """Best per group and the diameters within z combined standard errors (hand-computed)."""
+    rows = []
+    for rpm, (e, se) in {200.0: ([5.0, 4.0, 1.0], [0.1, 0.1, 0.1]),     # 1 mm clearly best
+                         600.0: ([5.0, 5.2, 4.95], [0.2, 0.2, 0.01])}.items():  # 2 mm; 1 and 3 tie
+        for d, ei, si in zip((1.0, 2.0, 3.0), e, se):
+            rows.append({"rpm": rpm, "diameter_mm": d, "dissipated_per_cycle_J": ei * 1e-4,
+                         "stderr_per_cycle_J": si * 1e-4})
+    rows.append({"rpm": 600.0, "diameter_mm": 9.0, "dissipated_per_cycle_J": None})
+    opt = gp.sweep_optimum(rows, "rpm")
+    assert [o["rpm"] for o in opt] == [200.0, 600.0]
+    assert opt[0]["optimum_diameter_mm"] == 1.0 and opt[0]["tied_mm"] == [1.0]  # 1.0 / 0.141 = 7 s.e.
+    assert opt[1]["optimum_diameter_mm"] == 2.0
+    # 5.2 − 5.0 = 0.2 < 2·0.283; 5.2 − 4.95 = 0.25 < 2·0.200: both tie
+    assert opt[1]["tied_mm"] == [1.0, 2.0, 3.0] and opt[1]["diameters_mm"] == [1.0, 2.0, 3.0]
+    assert gp.sweep_optimum(rows, "rpm", z=0.5)[1]["tied_mm"] == [2.0]  # 0.25 > 0.5·0.200
+    fig = gp.plot_design_map({"rpm": rows})
+    ax = fig.axes[0]
+    best = [ln for ln in ax.lines if ln.get_label().startswith("best")][0]
+    np.testing.assert_allclose(best.get_ydata(), [1.0, 2.0])
+    with pytest.raises(ValueError, match="^z:"):
+        gp.sweep_optimum(rows, z=0)
+    with pytest.raises(ValueError, match="^rows:"):
+        gp.sweep_optimum([{"diameter_mm": 1.0, "dissipated_per_cycle_J": 1.0}], "load_class")
