@@ -70,7 +70,9 @@ class GradientEstimate(NamedTuple):
     units, ``cost`` in simulation-equivalents, ``estimator`` its name, ``vary`` the names;
     ``stencil`` (k,) the finite-difference kind per variable (``central``, ``forward``,
     ``backward``, ``one-sided``; empty for the autodiff / windowed estimators) and
-    ``value_stderr`` the standard error of ``value`` over the ensemble (NaN where not known)."""
+    ``value_stderr`` the standard error of ``value`` over the ensemble (NaN where not known);
+    ``samples`` (S, k) the per-member gradients whose mean ``grad`` is (``fd``, ``windowed``:
+    one row per packing seed; ``None`` for the others) — for bootstrap or sub-ensemble studies."""
 
     value: float
     grad: np.ndarray
@@ -80,6 +82,7 @@ class GradientEstimate(NamedTuple):
     vary: tuple
     stencil: tuple = ()
     value_stderr: float = float("nan")
+    samples: np.ndarray | None = None
 
 
 def _design_tuple(x):
@@ -203,16 +206,17 @@ def _fd(spec, x, vary, h_rel=0.01):
         plan.append((h, kind, idx[0], idx[1]))
     prep, tot = _stencil_eval(spec, designs)
     tot = np.asarray(per_cycle(prep, tot))
-    g, se = [], []
+    g, se, per_seed = [], [], []
     for h, kind, ip, im in plan:
         plus = tot[ip] if ip is not None else tot[0]
         minus = tot[im] if im is not None else tot[0]
         diff = (plus - minus) / (h if kind != "central" else 2 * h)
         g.append(diff.mean())
         se.append(_se_mean(diff))
+        per_seed.append(diff)
     return GradientEstimate(float(tot[0].mean()), np.asarray(g), np.asarray(se),
                             float(len(designs)), "fd", tuple(vary),
-                            tuple(p[1] for p in plan), _se_mean(tot[0]))
+                            tuple(p[1] for p in plan), _se_mean(tot[0]), np.stack(per_seed, axis=1))
 
 
 def _spsa(spec, x, vary, c_rel=0.01, directions=4, seed=0):
@@ -312,7 +316,8 @@ def _windowed(spec, x, vary, window_blocks=10, windows=4, prep=None):
     n = g_seed.shape[0]
     se = g_seed.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.full(len(vary), np.nan)
     cost = elapsed / _forward_time(prep, x)
-    return GradientEstimate(value, g_seed.mean(axis=0), se, cost, "windowed", tuple(vary))
+    return GradientEstimate(value, g_seed.mean(axis=0), se, cost, "windowed", tuple(vary),
+                            samples=np.asarray(g_seed))
 
 
 def estimate_gradient(name: str, spec: DesignSpec, x, vary=("diameter",), **options) -> GradientEstimate:

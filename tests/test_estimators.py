@@ -76,6 +76,10 @@ def test_windowed_estimator_finite_and_consistent_with_ensemble_fd():
         assert np.all(np.isfinite(est.grad)) and np.all(np.isfinite(est.stderr))
         assert est.value > 0 and est.cost > 0
     assert w.value == pytest.approx(fd.value, rel=0.3)  # same ensemble (windowed: extrapolated)
+    for est in (w, fd):  # per-seed samples: one row per member, their mean and s.e. are the estimate
+        assert est.samples.shape == (3, 1)
+        np.testing.assert_allclose(est.samples.mean(axis=0), est.grad, rtol=1e-12)
+        np.testing.assert_allclose(est.samples.std(axis=0, ddof=1) / np.sqrt(3), est.stderr, rtol=1e-12)
     assert fd.grad[0] < 0 and w.grad[0] < 0  # agree in sign
     assert abs(fd.grad[0]) > fd.stderr[0]
     # Magnitude: the windowed estimate ignores how e changes the bed's steady state, which
