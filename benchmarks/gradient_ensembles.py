@@ -11,13 +11,16 @@ M/S disjoint sub-ensembles; the table gives, per estimator setting and variable:
 * ``sd_sub(S)``: the measured spread of the M/S disjoint sub-ensemble estimates (checks 1/√S);
 * ``rmse(S) = √(bias² + se(S)²)`` — what a user with S seeds should expect.
 
-Reference: central differences of the whole pool's mean with the FD step whose signal-to-noise
-ratio is largest (its own standard error is reported). Estimators: ``fd`` at several relative
-steps, ``windowed`` at several window lengths (``window_blocks``, 4 windows), ``spsa`` on the
-whole pool, and the pathwise derivative of the whole rollout (``forward``) to show its growth.
+Reference: central differences of the whole pool's mean, one variable at a time, with the FD
+step whose signal-to-noise ratio is largest among the stencils whose shared packing does not cap
+the centre design's count (its own standard error is reported; capped stencils are flagged).
+Estimators: ``fd`` at several relative steps, ``windowed`` at several window lengths
+(``window_blocks``, 4 windows), ``spsa`` on the whole pool, and the pathwise derivative of the
+whole rollout (``forward``) to show its growth.
 
     python benchmarks/gradient_ensembles.py                      # ≈ 10–15 min on 2 cores
-    python benchmarks/gradient_ensembles.py --seeds 8 --ensembles 1,2,4,8 --window-blocks 1,5 --settle 2e-3 --duration 4e-3
+    python benchmarks/gradient_ensembles.py --seeds 8 --ensembles 1,2,4,8 --window-blocks 1,5 \
+        --settle 2e-3 --duration 4e-3
 """
 
 from __future__ import annotations
@@ -56,7 +59,7 @@ def main(argv=None):
     p.add_argument("--hole-depth-mm", type=float, default=15.0)
     p.add_argument("--excitation", default="gear")
     p.add_argument("--vary", default="diameter,fill,restitution")
-    p.add_argument("--fd-steps", default="0.02,0.05,0.1,0.25", help="relative FD steps")
+    p.add_argument("--fd-steps", default="0.005,0.01,0.02,0.05,0.1", help="relative FD steps")
     p.add_argument("--window-blocks", default="1,5,20,100", help="windowed: blocks per window")
     p.add_argument("--spsa-directions", default="4,8")
     p.add_argument("--no-pathwise", action="store_true", help="skip the whole-rollout jvp")
@@ -74,18 +77,31 @@ def main(argv=None):
                         settle=a.settle, duration=a.duration, config=cfg)
     runs = []  # (estimator, params, GradientEstimate, wall)
 
-    def run(kind, params, **opts):
+    def run(kind, params, vary_one=None, **opts):
         t0 = time.perf_counter()
-        est = E.estimate_gradient(kind, spec, x, vary, **opts)
+        est = E.estimate_gradient(kind, spec, x, (vary_one,) if vary_one else vary, **opts)
         wall = time.perf_counter() - t0
         runs.append((kind, params, est, wall))
-        g = ", ".join(f"{v} {est.grad[i]:+.3e} ± {est.stderr[i]:.1e}" for i, v in enumerate(vary))
+        g = ", ".join(f"{v} {est.grad[i]:+.3e} ± {est.stderr[i]:.1e}" for i, v in enumerate(est.vary))
         print(f"[{time.strftime('%H:%M:%S')}] {kind} {params}: {g} (cost {est.cost:.1f}, "
               f"{wall:.0f} s)", file=sys.stderr, flush=True)
         return est
 
+    # FD one variable at a time: a joint stencil shares one packing sized for its largest
+    # sphere, so a large diameter step would cap the counts of the fill/restitution designs too.
+    def capped(h, v):
+        k = E.INDEX[v]
+        designs = [x] + [tuple(xi + (s * h * abs(xi) if i == k else 0.0) for i, xi in enumerate(x))
+                         for s in (1, -1)]
+        prep = D.prepare(spec, designs)
+        n0 = D.continuous_count(x[0] * 1e-3, x[1], prep.hole_radius, prep.hole_depth, prep.bed_fraction)
+        return bool(prep.n_cap < float(n0)), float(prep.n_cap)
+
     for h in _floats(a.fd_steps):
-        run("fd", {"h_rel": h}, h_rel=h)
+        for v in vary:
+            cap, n_cap = capped(h, v)
+            run("fd", {"h_rel": h, "variable": v, "centre_capped": cap, "n_cap": n_cap}, h_rel=h,
+                vary_one=v)
     for wb in _ints(a.window_blocks):
         run("windowed", {"window_blocks": wb, "windows": 4}, window_blocks=wb, windows=4)
     for nd in _ints(a.spsa_directions):
@@ -94,18 +110,21 @@ def main(argv=None):
     if not a.no_pathwise:
         run("forward", {"horizon": "settle+window"})
 
-    fds = [(p_, e) for k, p_, e, _ in runs if k == "fd"]
     ref = {}
-    for i, v in enumerate(vary):
-        p_, e = max(fds, key=lambda pe: abs(pe[1].grad[i]) / max(pe[1].stderr[i], 1e-300))
-        ref[v] = {"grad": float(e.grad[i]), "stderr": float(e.stderr[i]), "h_rel": p_["h_rel"]}
+    for v in vary:  # uncapped FD of this variable with the best signal-to-noise ratio
+        fds = [(p_, e) for k, p_, e, _ in runs
+               if k == "fd" and p_["variable"] == v and not p_["centre_capped"]]
+        if not fds:
+            raise SystemExit(f"no uncapped FD stencil for {v}: use smaller --fd-steps")
+        p_, e = max(fds, key=lambda pe: abs(pe[1].grad[0]) / max(pe[1].stderr[0], 1e-300))
+        ref[v] = {"grad": float(e.grad[0]), "stderr": float(e.stderr[0]), "h_rel": p_["h_rel"]}
 
     rows = []
     for kind, params, est, wall in runs:
         row = {"estimator": kind, **params, "cost": est.cost, "wall_s": wall, "value": est.value,
-               "grad": dict(zip(vary, map(float, est.grad))),
-               "stderr": dict(zip(vary, map(float, est.stderr))), "per_variable": {}}
-        for i, v in enumerate(vary):
+               "grad": dict(zip(est.vary, map(float, est.grad))),
+               "stderr": dict(zip(est.vary, map(float, est.stderr))), "per_variable": {}}
+        for i, v in enumerate(est.vary):
             bias = float(est.grad[i] - ref[v]["grad"])
             pv = {"bias": bias, "relative_bias": bias / abs(ref[v]["grad"])}
             if est.samples is not None:
@@ -144,6 +163,8 @@ def main(argv=None):
     for row in rows:
         setting = ", ".join(f"{k}={row[k]}" for k in ("h_rel", "window_blocks", "directions",
                                                        "horizon") if k in row)
+        if row.get("centre_capped"):
+            setting += f" (capped at {row['n_cap']:g}: the stencil's packing)"
         for v, pv in row["per_variable"].items():
             r = abs(ref[v]["grad"])
             sd = f"{pv['sd_seed'] / r:.2f}" if "sd_seed" in pv else "–"

@@ -62,6 +62,11 @@ from ._design import (
 )
 
 ESTIMATORS = ("fd", "spsa", "windowed", "forward", "reverse")
+# Relative FD / SPSA step. Measured (benchmarks/gradient_ensembles.py, 32 packings, 4 mm, ~28
+# spheres): the ensemble-mean objective is rough below ~5 % steps (steps of 0.5, 1 and 2 % give
+# slopes that differ by more than their standard errors), and 5 % has a 3× smaller per-seed
+# spread than 1 % at the same cost; see docs/design.md "Estimator bias and variance".
+DEFAULT_STEP_REL = 0.05
 INDEX = {"diameter": 0, "fill": 1, "restitution": 2, "friction": 3}
 
 
@@ -186,7 +191,7 @@ def _se_mean(a):
     return float(a.std(ddof=1) / math.sqrt(len(a))) if len(a) > 1 else float("nan")
 
 
-def _fd(spec, x, vary, h_rel=0.01):
+def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL):
     x = _design_tuple(x)
     designs = [x]
     plan = []  # (h, kind, index of the + design or None, index of the - design or None)
@@ -219,7 +224,7 @@ def _fd(spec, x, vary, h_rel=0.01):
                             tuple(p[1] for p in plan), _se_mean(tot[0]), np.stack(per_seed, axis=1))
 
 
-def _spsa(spec, x, vary, c_rel=0.01, directions=4, seed=0):
+def _spsa(spec, x, vary, c_rel=DEFAULT_STEP_REL, directions=4, seed=0):
     x = _design_tuple(x)
     rng = np.random.default_rng(seed)
     scale = np.asarray([abs(x[INDEX[v]]) for v in vary])
@@ -329,8 +334,9 @@ def estimate_gradient(name: str, spec: DesignSpec, x, vary=("diameter",), **opti
         x: the design (physical units).
         vary: names of the variables to differentiate.
         options: estimator options — ``fd``: ``h_rel`` (step relative to the value, default
-            0.01; one-sided at a bound); ``spsa``: ``c_rel`` (relative, 0.01), ``directions``,
-            ``seed``; ``windowed``: ``window_blocks``, ``windows``; ``forward``/``reverse``: none.
+            :data:`DEFAULT_STEP_REL` = 0.05; one-sided at a bound); ``spsa``: ``c_rel`` (relative,
+            0.05), ``directions``, ``seed``; ``windowed``: ``window_blocks``, ``windows``;
+            ``forward``/``reverse``: none.
     """
     if name not in ESTIMATORS:
         raise ValueError(f"estimator: unknown estimator {name!r}; expected one of {ESTIMATORS}")

@@ -61,6 +61,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--estimator", default="fd",
                    help="fd, spsa, windowed, forward or reverse (default fd: central differences, "
                         "one-sided with the same step at a bound)")
+    p.add_argument("--step-rel", type=float, default=None,
+                   help="fd / spsa: the difference step relative to each variable's value "
+                        "(fd h = step × |x|; default 0.05, chosen from benchmarks/gradient_ensembles.py)")
     p.add_argument("--steps", type=int, default=12, help="Adam iterations per start (default 12)")
     p.add_argument("--starts", type=int, default=1,
                    help="number of starts (multi-start; the given start, then 20–80 %% of each "
@@ -120,6 +123,7 @@ def spec_from_args(args):
 
 def run(args) -> dict:
     from gearpd_jax._design import validate_design
+    from gearpd_jax._estimators import DEFAULT_STEP_REL
 
     from ._search import DEFAULT_LEARNING_RATE, bruteforce, search
 
@@ -154,11 +158,17 @@ def run(args) -> dict:
     if args.learning_rate is not None and not (math.isfinite(args.learning_rate)
                                                and args.learning_rate > 0):
         raise ValueError(f"--learning-rate: expected a positive number, got {args.learning_rate}")
+    step_rel = getattr(args, "step_rel", None)
+    if step_rel is not None and not (math.isfinite(step_rel) and 0 < step_rel < 0.5):
+        raise ValueError(f"--step-rel: expected a relative step in (0, 0.5), got {step_rel}")
+    if step_rel is not None and args.estimator not in ("fd", "spsa"):
+        raise ValueError(f"--step-rel: only the fd and spsa estimators take a step, not {args.estimator!r}")
+    opts = {} if step_rel is None else {"h_rel" if args.estimator == "fd" else "c_rel": step_rel}
     transform = getattr(args, "transform", "box")
     t_search = time.perf_counter()
     res = search(spec, start, vary, estimator=args.estimator, steps=args.steps, starts=args.starts,
                  learning_rate=args.learning_rate, log_file=log_file, progress=not args.no_progress,
-                 transform=transform)
+                 transform=transform, estimator_options=opts)
     t_search = time.perf_counter() - t_search
     out = {
         "optimum": {"diameter_mm": res.design["diameter"], "fill": res.design["fill"],
@@ -170,6 +180,8 @@ def run(args) -> dict:
         "wall_s": {"search": t_search},
         "converged": res.converged,
         "estimator": args.estimator,
+        "step_rel": (step_rel if step_rel is not None else DEFAULT_STEP_REL)
+        if args.estimator in ("fd", "spsa") else None,
         "transform": transform,
         "learning_rate": (args.learning_rate if args.learning_rate is not None
                           else DEFAULT_LEARNING_RATE[transform]),

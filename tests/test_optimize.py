@@ -244,6 +244,30 @@ def test_cli_transform_and_learning_rate_options(monkeypatch, tmp_path, capsys):
         optimize_main(base + ["--transform", "tanh"])
 
 
+def test_cli_step_rel_reaches_the_estimator_and_is_checked(monkeypatch, capsys):
+    seen = []
+
+    def spy(name, spec, x, vary, **opts):
+        seen.append(opts)
+        return _corner_estimate(name, spec, x, vary)
+
+    monkeypatch.setattr(search_mod, "estimate_gradient", spy)
+    monkeypatch.setattr(search_mod, "evaluate_design", _fake_eval)
+    base = ["--excitation", "sine", "--seeds", "2", "--no-progress", "--vary", "diameter", "--json",
+            "--steps", "1"]
+    assert optimize_main(base) == 0
+    assert json.loads(capsys.readouterr().out)["step_rel"] == 0.05 and seen[-1] == {}
+    assert optimize_main(base + ["--step-rel", "0.1"]) == 0
+    assert json.loads(capsys.readouterr().out)["step_rel"] == 0.1 and seen[-1] == {"h_rel": 0.1}
+    assert optimize_main(base + ["--step-rel", "0.02", "--estimator", "spsa"]) == 0
+    assert seen[-1] == {"c_rel": 0.02}
+    capsys.readouterr()
+    for bad in (["--step-rel", "0"], ["--step-rel", "0.7"], ["--step-rel", "0.1", "--estimator", "windowed"]):
+        n = len(seen)
+        assert optimize_main(base + bad) == 2
+        assert "--step-rel" in capsys.readouterr().err and len(seen) == n  # refused before any run
+
+
 def test_box_step_that_just_reaches_a_bound_lands_on_it(monkeypatch):
     """From 20 % of the range a first Adam step of 0.2 ends ~1e-8 short of the bound (Adam's
     eps); the projection puts it on the bound, so the corner design is the cached one."""
