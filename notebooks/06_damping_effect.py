@@ -57,10 +57,10 @@ if QUICK:  # notebook 4's quick cases (same dt and cadence per diameter: same pr
     common = {"hole_depth_mm": 10.0, "excitation": "sine", "sine_accel": 200.0, "settle": 0.002,
                   "duration": 0.002, "carrier": True}
     PAIRS = 64
-else:
-    DIAMETERS = (1.0, 2.0, 3.0, 4.0, 5.0)
+else:  # GEARPD_DIAMETERS_MM="2,3,4,5", GEARPD_SEEDS=2: a part of the full setting
+    DIAMETERS = tuple(float(v) for v in os.environ.get("GEARPD_DIAMETERS_MM", "1,2,3,4,5").split(","))
     SPEEDS = (200.0, 400.0, 600.0, 800.0, 1000.0, 1200.0)
-    SEEDS = (0, 1, 2, 3)
+    SEEDS = tuple(range(int(os.environ.get("GEARPD_SEEDS", "4"))))
     common = {"hole_depth_mm": 10.0, "excitation": "gear", "gear_preset": "xiao2016", "load_class": 4,
                   "settle": 0.02, "carrier": True}
     PAIRS = 7
@@ -104,6 +104,11 @@ def run_all():
 
 
 rows = run_all()
+if os.environ.get("GEARPD_ROWS_OUT"):  # the summaries, for docs/results.md
+    import json
+
+    with open(os.environ["GEARPD_ROWS_OUT"], "w") as fh:
+        json.dump(rows, fh, indent=1, default=float)
 print(f"{len(rows)} cases in {time.process_time() - CPU0:.1f} s CPU, "
       f"{time.perf_counter() - WALL0:.1f} s wall")
 
