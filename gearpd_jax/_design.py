@@ -272,7 +272,10 @@ def _template_model(cfg: SimulationConfig, n_slots: int, table_dt: float | None)
     if gear_table:
         from ._gear_excitation import make_gear_excitation  # diffrax only when used
 
-        exc = make_gear_excitation(cfg.rpm, cfg.load_class, cfg.settle + cfg.duration,
+        # Blocks round the settle and the window up: cover two blocks more at the longest
+        # cadence build() picks (100 steps), so no step sees the table's held end values.
+        t_end = cfg.settle + cfg.duration + 2 * 100 * float(model.dt)
+        exc = make_gear_excitation(cfg.rpm, cfg.load_class, t_end,
                                    preset=cfg.gear_preset, pitch_radius=cfg.hole_radius_mm * 1e-3,
                                    hole_diameter=cfg.hole_diameter_mm * 1e-3,
                                    hole_depth=cfg.hole_depth_mm * 1e-3, dt=float(table_dt))

@@ -96,6 +96,17 @@ def make_excitation(cfg: SimulationConfig, t_end: float) -> AbstractExcitation:
                                 hole_depth=cfg.hole_depth_mm * 1e-3)
 
 
+def cover_excitation(model: Model, cfg: SimulationConfig, t_run: float) -> Model:
+    """``model`` with its tabulated excitation (the gear mesh) extended to cover DEM times
+    [0, ``t_run``] s; unchanged when the table already does or the excitation is analytic."""
+    t_end = getattr(model.excitation, "t_end", None)
+    if t_end is None or float(t_end) >= t_run:
+        return model
+    dtype = model.radius.dtype
+    exc = jax.tree.map(lambda a: jnp.asarray(a, dtype), make_excitation(cfg, t_run))
+    return eqx.tree_at(lambda mm: mm.excitation, model, exc)
+
+
 def carrier_params(cfg: SimulationConfig) -> CarrierParams | None:
     if not cfg.carrier:
         return None
@@ -357,6 +368,9 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
     meas_chunks = max(1, math.ceil(max(1, round(cfg.duration / dt)) / (bpc * m)))
     if cfg.settle == 0:
         settle_chunks = 0
+    # The run is whole chunks, so it can outlast settle + duration by up to a chunk; a gear table
+    # must cover every step (its held end values would freeze the gear for the tail).
+    model = cover_excitation(model, cfg, (settle_chunks + meas_chunks) * bpc * m * dt)
     t_wall0 = time.perf_counter()
     extra = [0]
     pairs = allocate_pairs(model, pos, min_per_particle=min_pairs_per_particle)

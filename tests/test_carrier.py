@@ -46,3 +46,28 @@ def test_particle_and_carrier_exchange_momentum():
     assert float(s1.carrier.zdot) == pytest.approx(1.5 * m * 0.8 / (m + 0.01), rel=0.01)
     # and the relative velocity reverses with the restitution
     assert float(s1.vel[0, 1]) == pytest.approx(-0.5 * 0.8, rel=0.01)
+
+
+def test_gear_table_covers_the_whole_chunked_run():
+    """A run is whole chunks, so it outlasts settle + duration; the gear table must cover every
+    step (held end values froze the gear and shook the empty carrier: a_rms 0.80 → 6.0 m/s² at
+    400 rpm in notebook 06's full setting). The empty-carrier rms equals an independent
+    computation on a table built for the actual end time."""
+    from gearpd_jax import _simulate as S
+
+    cfg = gp.SimulationConfig(diameter_mm=5.0, fill=0.3, hole_depth_mm=10.0, excitation="gear",
+                              gear_preset="xiao2016", load_class=4, rpm=400.0, settle=1e-3,
+                              duration=1.5e-3, carrier=True)
+    dt = float(S.build(cfg, n_particles=1)[0].dt)
+    chunk = int(round(1e-3 / dt))  # 1 ms chunks: 1 + 2 chunks = 3 ms run for 2.5 ms asked
+    r = gp.simulate(cfg, progress=False, chunk_steps=chunk)
+    t_final = float(r.state.t)
+    assert t_final > cfg.settle + cfg.duration + 0.1e-3  # the run does overshoot
+    assert float(r.model.excitation.t_end) >= t_final
+    exc = S.make_excitation(cfg, 2 * t_final)
+    steps = int(r.summary["steps"])
+    settle_steps = int(round((t_final - r.summary["duration_s"]) / dt))
+    a2 = jax.jit(empty_carrier_a2, static_argnums=(5, 6))(
+        r.model.carrier, exc, 0.03, r.model.dt, jnp.asarray(0.0), steps, settle_steps)
+    rms = math.sqrt(float(a2) / r.summary["duration_s"])
+    assert r.summary["carrier"]["accel_rms_empty_m_s2"] == pytest.approx(rms, rel=1e-4)
