@@ -22,13 +22,16 @@
 # cases of notebook 4's quick setting (4 and 5 mm spheres in a 15 × 10 mm hole, the sine shaker
 # at the mesh frequency, 2 ms settling, a 2 ms window) with the same time steps and cadences, so
 # in one session (the test suite) they reuse notebook 4's compiled programs. **Full setting**
-# (not run here): diameters 1–5 mm (ψ = 0.6 of larger spheres does not fit a 10 mm deep hole),
-# 200–1200 rpm, the gear-mesh excitation (`xiao2016`, load class 4), 20 ms settling, ten mesh
-# periods measured (the carrier's natural period is 0.1–0.2 s, so De needs long windows), 4
-# seeds: 5 diameters × 6 speeds × 4 seeds = 120 cases, on average ~2.5× notebook 4's simulated
-# time per case (145 ms at 200 rpm, 41 ms at 1200 rpm): ~50 min per case at 1 mm (24 cases ≈
-# 20 h), ~3 min at 2 mm, under a minute from 3 mm on — about 22 h of CPU on this 2-core machine,
-# a batch job. Quick-setting run times: `docs/results.md`.
+# (`python notebooks/06_damping_effect.py`): diameters 1–5 mm (ψ = 0.6 of larger spheres does not
+# fit a 10 mm deep hole), 200–1200 rpm, the gear-mesh excitation (`xiao2016`, load class 4), 20 ms
+# settling, ten mesh periods measured (the carrier's natural period is 0.1–0.2 s, so De needs long
+# windows), 4 seeds: 120 cases. Parts of it: `GEARPD_DIAMETERS_MM="2,3,4,5"`, `GEARPD_SEEDS=2`
+# (seeds 0…n−1) or `GEARPD_SEED_LIST="1"` (one process per seed on a multi-core machine),
+# `GEARPD_ROWS_OUT=rows.json` (the summaries); `GEARPD_ROWS_IN="dir/*.json"` draws such files
+# without simulating (the recorded run: `benchmarks/results/damping/`). Measured with the
+# native kernel on the 2-core machine, 2 seeds, two processes at a time (`docs/results.md` §6):
+# 1 mm 13.7 min per seed, 2 mm 3.7 min and 3–5 mm 5.1 min for both seeds — the full setting's 4
+# seeds ≈ 75 min of one core, ≈ 40 min on two processes.
 
 # %%
 import os
@@ -61,6 +64,8 @@ else:  # GEARPD_DIAMETERS_MM="2,3,4,5", GEARPD_SEEDS=2: a part of the full setti
     DIAMETERS = tuple(float(v) for v in os.environ.get("GEARPD_DIAMETERS_MM", "1,2,3,4,5").split(","))
     SPEEDS = (200.0, 400.0, 600.0, 800.0, 1000.0, 1200.0)
     SEEDS = tuple(range(int(os.environ.get("GEARPD_SEEDS", "4"))))
+    if os.environ.get("GEARPD_SEED_LIST"):  # e.g. "1": one process per seed on a multi-core machine
+        SEEDS = tuple(int(v) for v in os.environ["GEARPD_SEED_LIST"].split(","))
     common = {"hole_depth_mm": 10.0, "excitation": "gear", "gear_preset": "xiao2016", "load_class": 4,
                   "settle": 0.02, "carrier": True}
     PAIRS = 7
@@ -103,7 +108,13 @@ def run_all():
     return rows
 
 
-rows = run_all()
+if os.environ.get("GEARPD_ROWS_IN") and not QUICK:  # draw recorded runs: a glob of ROWS_OUT files
+    import glob
+    import json
+
+    rows = [r for f in sorted(glob.glob(os.environ["GEARPD_ROWS_IN"])) for r in json.load(open(f))]
+else:
+    rows = run_all()
 if os.environ.get("GEARPD_ROWS_OUT"):  # the summaries, for docs/results.md
     import json
 
