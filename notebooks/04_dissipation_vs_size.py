@@ -29,11 +29,10 @@
 # diameters 1–9 mm (from 6 mm on the packing generator cannot place ψ = 0.6 of them in the
 # 10 mm deep hole: those cases are reported and skipped; `gearpd sweep` caps the count), the gear-mesh excitation (`xiao2016` preset) for load classes 1–7 at 600 rpm and for
 # 200–1200 rpm at class 4, 20 ms settling, two mesh periods measured, 4 seeds. Estimated from
-# the engine's measured rates (0.24–0.38 M particle-steps/s warm, `docs/performance.md`; dt ≈
-# 1.2e-7 s · d/mm): a case costs about 2.9e8/d⁴ particle-steps (d in mm) — ~20 min at 1 mm
-# (N ≈ 1200), ~75 s at 2 mm, ~15 s at 3 mm, ~10–15 s from 4 mm on (overheads and compilation
-# dominate) — ~23 min per (condition, seed) over the 9 diameters; 12 conditions × 4 seeds ≈
-# 18 h on this 2-core machine (~2.5 h without the 1 mm spheres). A batch job (`gearpd sweep`
+# notebook 06's measured full runs with the native kernel (1 mm in this hole ≈ 2 s of wall per
+# simulated ms, 2–9 mm 10–20 s per case, mostly set-up): ≈ 2–3 min per (condition, seed) over
+# the 9 diameters, 12 conditions × 4 seeds ≈ 2 h on this 2-core machine (the third session's
+# ~18 h was the JAX kernel's). A batch job (`gearpd sweep`
 # for the dissipation totals), not a notebook run.
 
 # %%
