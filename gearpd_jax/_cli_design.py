@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import sys
 
-from optimize._cli import default_excitation, parse_range, print_result
+from optimize._cli import check_plot_path, default_excitation, parse_range, print_result
 
 
 def run_sweep(args) -> int:
@@ -13,6 +13,8 @@ def run_sweep(args) -> int:
 
     rpms = parse_range(args.rpm, "--rpm")
     ds = parse_range(args.diameters_mm, "--diameters-mm")
+    if args.plot is not None:
+        check_plot_path(args.plot)
     cfg = {}
     if args.hole_depth_mm is not None:
         cfg["hole_depth_mm"] = args.hole_depth_mm
@@ -28,6 +30,14 @@ def run_sweep(args) -> int:
                 "load_class": "--load-class", "duration": "--duration", "settle": "--settle"}.get(name)
         raise ValueError(f"{flag}:{rest}" if flag else str(e)) from None
     print(f"gearpd: {len(rows)} case(s) computed, written to {args.out}", file=sys.stderr)
+    if args.plot is not None:
+        from ._plot import plot_sweep_table, read_sweep_csv
+
+        done = [r for r in read_sweep_csv(args.out) if r.get("load_class") == args.load_class]
+        fig = plot_sweep_table(done, x="diameter_mm", by="rpm",
+                               title=f"dissipation per mesh period, load class {args.load_class}")
+        fig.savefig(args.plot, dpi=120)
+        print(f"gearpd: figure written to {args.plot}", file=sys.stderr)
     return 0
 
 
@@ -68,6 +78,9 @@ def add_subparsers(subparsers) -> None:
     sw.add_argument("--hole-depth-mm", type=float, default=None,
                     help="hole depth (mm; default: the paper's 30 mm)")
     sw.add_argument("--out", required=True, help="CSV file (appended; resumed if it exists)")
+    sw.add_argument("--plot", metavar="FILE.png", default=None,
+                    help="draw the CSV's rows of this load class: dissipation per mesh period vs "
+                         "diameter, one curve per speed (gearpd_jax.plot_sweep_table)")
     sw.add_argument("--no-progress", action="store_true", help="no progress bar")
     sw.add_argument("--no-batch", action="store_true",
                     help="case by case at each speed's own dt (default: each diameter's speeds as "

@@ -61,6 +61,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--estimator", default="fd",
                    help="fd, spsa, windowed, forward or reverse (default fd: central differences, "
                         "one-sided with the same step at a bound)")
+    p.add_argument("--plot", metavar="FILE.png", default=None,
+                   help="draw the search's iterates over the brute-force curve (gearpd_jax.plot_search; "
+                        "needs --compare-bruteforce; .png, .pdf or .svg)")
     p.add_argument("--step-rel", type=float, default=None,
                    help="fd / spsa: the difference step relative to each variable's value "
                         "(fd h = step × |x|; default 0.05, chosen from benchmarks/gradient_ensembles.py)")
@@ -121,6 +124,18 @@ def spec_from_args(args):
         raise ValueError(f"--{name.replace('_', '-')}:{msg[len(name) + 1:]}") from None
 
 
+PLOT_SUFFIXES = (".png", ".pdf", ".svg")
+
+
+def check_plot_path(path, flag="--plot") -> None:
+    """``ValueError`` naming ``flag`` unless ``path`` is a figure file in an existing directory."""
+    if not str(path).lower().endswith(PLOT_SUFFIXES):
+        raise ValueError(f"{flag}: expected a file ending in {', '.join(PLOT_SUFFIXES)}, got {path!r}")
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise ValueError(f"{flag}: directory {parent!r} does not exist")
+
+
 def run(args) -> dict:
     from gearpd_jax._design import validate_design
     from gearpd_jax._estimators import DEFAULT_STEP_REL
@@ -158,6 +173,11 @@ def run(args) -> dict:
     if args.learning_rate is not None and not (math.isfinite(args.learning_rate)
                                                and args.learning_rate > 0):
         raise ValueError(f"--learning-rate: expected a positive number, got {args.learning_rate}")
+    plot = getattr(args, "plot", None)
+    if plot is not None:
+        check_plot_path(plot)
+        if not args.compare_bruteforce:
+            raise ValueError("--plot: draws the search over the brute-force curve; add --compare-bruteforce")
     step_rel = getattr(args, "step_rel", None)
     if step_rel is not None and not (math.isfinite(step_rel) and 0 < step_rel < 0.5):
         raise ValueError(f"--step-rel: expected a relative step in (0, 0.5), got {step_rel}")
@@ -206,6 +226,11 @@ def run(args) -> dict:
     if args.out:
         with open(os.path.join(args.out, "result.json"), "w") as fh:
             json.dump(out, fh, indent=2)
+    if plot is not None:
+        from gearpd_jax import plot_search
+
+        plot_search(out, res.log).savefig(plot, dpi=120)
+        print(f"optimize: figure written to {plot}", file=sys.stderr)
     return out
 
 

@@ -280,3 +280,36 @@ def test_box_step_that_just_reaches_a_bound_lands_on_it(monkeypatch):
                             ("diameter",), steps=4, progress=False)
     ds = [r["design"]["diameter"] for r in res.log]
     assert ds[0] == pytest.approx(2.6) and ds[1] == 1.0
+
+
+def test_plot_options_write_the_figures_and_check_their_input(monkeypatch, tmp_path, capsys):
+    monkeypatch.setattr(search_mod, "estimate_gradient", _fake_estimate)
+    monkeypatch.setattr(search_mod, "evaluate_design", _fake_eval_3d)
+    base = ["--excitation", "sine", "--seeds", "2", "--no-progress", "--vary", "diameter",
+            "--steps", "2", "--grid-mm", "3:5:1", "--json"]
+    png = tmp_path / "search.png"
+    assert optimize_main(base + ["--compare-bruteforce", "--plot", str(png)]) == 0
+    assert png.stat().st_size > 10_000
+    capsys.readouterr()
+    for bad, why in ((["--plot", str(tmp_path / "a.png")], "--compare-bruteforce"),
+                     (["--compare-bruteforce", "--plot", str(tmp_path / "a.txt")], ".png"),
+                     (["--compare-bruteforce", "--plot", str(tmp_path / "no" / "a.png")], "does not exist")):
+        assert optimize_main(base + bad) == 2
+        err = capsys.readouterr().err
+        assert "--plot" in err and why in err
+    # gearpd sweep --plot: the CSV's rows of the load class, one curve per speed
+    import argparse
+
+    def fake(spec, d, f, e):
+        return Evaluation((d, f, e), spec.rpm * d * 1e-6, 1e-8, spec.rpm * d * 1e-5, [0.0], 7.5, 8)
+
+    monkeypatch.setattr(sweep_mod, "evaluate_design", fake)
+    p = argparse.ArgumentParser()
+    _cli_design.add_subparsers(p.add_subparsers(dest="command"))
+    out, fig = tmp_path / "s.csv", tmp_path / "sweep.png"
+    args = p.parse_args(["sweep", "--rpm", "200,400", "--diameters-mm", "3,4", "--out", str(out),
+                         "--no-progress", "--no-batch", "--plot", str(fig)])
+    assert args.func(args) == 0 and fig.stat().st_size > 10_000
+    args = p.parse_args(["sweep", "--out", str(out), "--plot", str(tmp_path / "s.jpg")])
+    with pytest.raises(ValueError, match="^--plot:"):
+        args.func(args)
