@@ -29,9 +29,9 @@
 # (seeds 0…n−1) or `GEARPD_SEED_LIST="1"` (one process per seed on a multi-core machine),
 # `GEARPD_ROWS_OUT=rows.json` (the summaries); `GEARPD_ROWS_IN="dir/*.json"` draws such files
 # without simulating (the recorded run: `benchmarks/results/damping/`). Measured with the
-# native kernel on the 2-core machine, 2 seeds, two processes at a time (`docs/results.md` §6):
-# 1 mm 13.7 min per seed, 2 mm 3.7 min and 3–5 mm 5.1 min for both seeds — the full setting's 4
-# seeds ≈ 75 min of one core, ≈ 40 min on two processes.
+# native kernel on the 2-core machine, two processes at a time (`docs/results.md` §6): 1 mm
+# 12.7–13.7 min per seed, 2–5 mm 3.5–6.5 min per seed — ≈ 70 min of one core for the whole
+# setting. Seed 3's packing cannot place ten 5 mm spheres: those cases are skipped (printed).
 
 # %%
 import os
@@ -102,8 +102,14 @@ def run_all():
     rows = []
     for cfg in cases:
         dt, cadence = settings[cfg.diameter_mm]
-        res = gp.simulate(cfg if dt is None else cfg.replace(dt=dt), progress=not QUICK,
-                          rebuild_every=cadence, min_pairs_per_particle=PAIRS)
+        try:
+            res = gp.simulate(cfg if dt is None else cfg.replace(dt=dt), progress=not QUICK,
+                              rebuild_every=cadence, min_pairs_per_particle=PAIRS)
+        except ValueError as e:  # this seed's random packing cannot place the bed (5 mm, seed 3)
+            if QUICK or not str(e).startswith("fill:"):
+                raise
+            print(f"skipped {cfg.diameter_mm:g} mm, {cfg.rpm:g} rpm, seed {cfg.seed}: {e}")
+            continue
         rows.append(res.summary)
     return rows
 
