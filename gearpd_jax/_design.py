@@ -50,7 +50,7 @@ from . import _pairs
 from ._config import SimulationConfig
 from ._integrate import initial_state, run_blocks, shifted
 from ._packing import _fcc_sites, random_packing
-from ._simulate import allocate_pairs, build
+from ._simulate import MAX_REBUILD_EVERY, allocate_pairs, build
 
 #: Bounds of the design variables (physical units: mm, -, -, -).
 BOUNDS = {
@@ -273,8 +273,8 @@ def _template_model(cfg: SimulationConfig, n_slots: int, table_dt: float | None)
         from ._gear_excitation import make_gear_excitation  # diffrax only when used
 
         # Blocks round the settle and the window up: cover two blocks more at the longest
-        # cadence build() picks (100 steps), so no step sees the table's held end values.
-        t_end = cfg.settle + cfg.duration + 2 * 100 * float(model.dt)
+        # cadence build() picks, so no step sees the table's held end values.
+        t_end = cfg.settle + cfg.duration + 2 * MAX_REBUILD_EVERY * float(model.dt)
         exc = make_gear_excitation(cfg.rpm, cfg.load_class, t_end,
                                    preset=cfg.gear_preset, pitch_radius=cfg.hole_radius_mm * 1e-3,
                                    hole_diameter=cfg.hole_diameter_mm * 1e-3,

@@ -81,6 +81,9 @@ def time_step_bounds(cfg: SimulationConfig, v_char: float) -> tuple[float, float
     return default, safe, tc
 
 
+MAX_REBUILD_EVERY = 100  # the longest pair-list cadence build() picks, steps
+
+
 def make_excitation(cfg: SimulationConfig, t_end: float) -> AbstractExcitation:
     omega = rpm_to_rad_s(cfg.rpm)
     if cfg.excitation == "none":
@@ -151,7 +154,7 @@ def build(cfg: SimulationConfig, n_particles: int | None = None):
     dt = cfg.dt if cfg.dt is not None else dt_default
     skin = 0.1 * 2 * r
     # Cadence: a particle at 2 v_char covers at most a quarter of the skin between rebuilds.
-    rebuild_every = int(max(1, min(100, skin / (4.0 * 2.0 * v_char * dt))))
+    rebuild_every = int(max(1, min(MAX_REBUILD_EVERY, skin / (4.0 * 2.0 * v_char * dt))))
     cutoff = 2 * r + skin
     margin = cutoff
     box = (2 * hole_r + 2 * margin, 2 * hole_r + 2 * margin, depth + 2 * margin)

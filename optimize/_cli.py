@@ -162,10 +162,6 @@ def run(args) -> dict:
     start = {"diameter": args.diameter_mm, "fill": args.fill, "restitution": args.restitution}
     if args.friction is not None:
         start["friction"] = args.friction
-    log_file = None
-    if args.out:
-        os.makedirs(args.out, exist_ok=True)
-        log_file = os.path.join(args.out, "iterates.jsonl")
     if args.steps < 1:
         raise ValueError(f"--steps: expected a positive integer, got {args.steps}")
     if args.starts < 1:
@@ -184,6 +180,11 @@ def run(args) -> dict:
     if step_rel is not None and args.estimator not in ("fd", "spsa"):
         raise ValueError(f"--step-rel: only the fd and spsa estimators take a step, not {args.estimator!r}")
     opts = {} if step_rel is None else {"h_rel" if args.estimator == "fd" else "c_rel": step_rel}
+    # every input is checked: only now create the output directory
+    log_file = None
+    if args.out:
+        os.makedirs(args.out, exist_ok=True)
+        log_file = os.path.join(args.out, "iterates.jsonl")
     transform = getattr(args, "transform", "box")
     t_search = time.perf_counter()
     res = search(spec, start, vary, estimator=args.estimator, steps=args.steps, starts=args.starts,
