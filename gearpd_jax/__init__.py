@@ -34,6 +34,8 @@ Public API (all SI units unless a name says otherwise):
   brute-force sweep), :func:`plot_sweep_table` and :func:`plot_design_map` (from
   :func:`read_sweep_csv` rows; :func:`sweep_optimum`: best diameter per speed or load with its
   statistical tie), and :func:`aggregate` (ensemble mean and standard error of result summaries);
+* many cases: :func:`run_cases` (a grid of :func:`simulate` runs, each summary appended to a
+  JSON-lines file, resumable) and :func:`read_cases`;
 * outputs: :func:`write_outputs` (result.json, energy.csv, VTK snapshots),
   :func:`write_vtk` (one legacy-VTK particle snapshot for ParaView).
 """
@@ -47,6 +49,7 @@ import jax as _jax  # noqa: E402
 _jax.config.update("jax_enable_x64", True)
 
 from ._carrier import CarrierParams as CarrierParams  # noqa: E402
+from ._cases import read_cases as read_cases, run_cases as run_cases  # noqa: E402
 from ._cavity import Cavity as Cavity  # noqa: E402
 from ._config import SimulationConfig as SimulationConfig  # noqa: E402
 from ._contact import (  # noqa: E402

@@ -518,8 +518,9 @@ def plot_dissipation_history(results, *, labels=None, mesh_period: float | None 
     ``mesh_period`` (s) the mesh periods are marked.
 
     Args:
-        results: :class:`SimulationResult` objects (a list, or ``{label: result}``); only their
-            ``records`` (``t`` and ``dissip_*`` columns) are used.
+        results: :class:`SimulationResult` objects (a list, or ``{label: result}``), of which
+            only the ``records`` (``t`` and ``dissip_*`` columns) are used, or rows of
+            :func:`run_cases` that kept a ``history`` (the same columns).
         labels: curve labels for a list (default: the diameter from each summary).
         mesh_period: mesh period, s, for the vertical marks.
     """
@@ -530,12 +531,12 @@ def plot_dissipation_history(results, *, labels=None, mesh_period: float | None 
     else:
         results = list(results)
         if labels is None:
-            labels = [f"{r.summary['diameter_mm']:g} mm" if getattr(r, "summary", None) else f"#{i}"
-                      for i, r in enumerate(results)]
+            labels = [f"{_rows_of([r])[0]['diameter_mm']:g} mm"
+                      if isinstance(_rows_of([r])[0], dict) else f"#{i}" for i, r in enumerate(results)]
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.0), constrained_layout=True)
     t_end = 0.0
     for i, (lab, res) in enumerate(zip(labels, results)):
-        rec = res.records
+        rec = res.records if hasattr(res, "records") else res["history"]
         t = np.asarray(rec["t"])
         t0 = t[0] - (t[1] - t[0]) if t.size > 1 else 0.0  # the record is at the end of a block
         parts = {k: np.asarray(rec[f"dissip_{k}"]) for k in SPLIT}

@@ -1,7 +1,8 @@
 """The ``gearpd`` command.
 
 Subcommands: ``simulate`` (one damper case), ``excitation`` and ``gear-params`` (the gear
-model), ``optimize`` and ``sweep`` (the design search). Bad input exits with status 2 and a one-line
+model), ``optimize`` and ``sweep`` (the design search), ``cases`` (a grid of simulate cases, the
+notebooks' full settings). Bad input exits with status 2 and a one-line
 ``gearpd: error: ...`` naming the argument, before anything is compiled.
 """
 
@@ -194,6 +195,9 @@ def make_parser() -> argparse.ArgumentParser:
     from . import _cli_design  # noqa: PLC0415
 
     _cli_design.add_subparsers(sub)
+    from . import _cli_cases  # noqa: PLC0415
+
+    _cli_cases.add_subparsers(sub)
     return parser
 
 

@@ -25,15 +25,19 @@
 # almost all of it JAX/jax-md start-up and, per particle count, ~17 s CPU of pair-list
 # allocation, initial-state and chunk compilation; a further case of a compiled count ~1–2 s).
 #
-# **Full setting** (not run here; the paper's study): the 15 × 10 mm hole with ψ = 0.6 and
-# diameters 1–9 mm (from 6 mm on the packing generator cannot place ψ = 0.6 of them in the
-# 10 mm deep hole: those cases are reported and skipped; `gearpd sweep` caps the count), the gear-mesh excitation (`xiao2016` preset) for load classes 1–7 at 600 rpm and for
-# 200–1200 rpm at class 4, 20 ms settling, two mesh periods measured, 4 seeds. Estimated from
-# notebook 06's measured full runs with the native kernel (1 mm in this hole ≈ 2 s of wall per
-# simulated ms, 2–9 mm 10–20 s per case, mostly set-up): ≈ 2–3 min per (condition, seed) over
-# the 9 diameters, 12 conditions × 4 seeds ≈ 2 h on this 2-core machine (the third session's
-# ~18 h was the JAX kernel's). A batch job (`gearpd sweep`
-# for the dissipation totals), not a notebook run.
+# **Full setting** (`python notebooks/04_dissipation_vs_size.py`): notebook 6's hole and cases —
+# the 15 × 10 mm hole with ψ = 0.6 and diameters 1–5 mm (ψ = 0.6 of 6–9 mm spheres does not fit
+# a 10 mm deep hole; the paper's 30 mm deep hole with 1–9 mm is the design study's, `gearpd
+# sweep`, docs/results.md §4b), the gear-mesh excitation (`xiao2016` preset) at load class 4 and
+# 600 rpm with 4 seeds (Figs. 16–17 and the split), load classes 1–7 at 600 rpm and 200–1200 rpm
+# at class 4 with seeds 0 and 1 (Figs. 18–19; two seeds is the ensemble `gearpd sweep` uses by
+# default), 20 ms settling, two mesh periods measured: 130 cases (seed 3 cannot pack ten 5 mm
+# spheres: skipped, printed). The cases run through `gp.run_cases`, which appends each summary to
+# a JSON-lines file and resumes from it. Parts of it: `GEARPD_DIAMETERS_MM="2,3"`,
+# `GEARPD_SEED_LIST="0,2"` (one process per seed list on a multi-core machine),
+# `GEARPD_ROWS_OUT=rows.jsonl` (the rows file, default none); `GEARPD_ROWS_IN="dir/*.jsonl"`
+# draws such files without simulating (the recorded run: `benchmarks/results/dissipation/`).
+# Measured run time: `docs/results.md` §4.
 
 # %%
 import os
@@ -64,14 +68,15 @@ if QUICK:
     EXTRA_SEEDS = (0,)
     common = {"hole_depth_mm": 10.0, "excitation": "sine", "sine_accel": 200.0, "settle": 0.002,
                   "duration": 0.002, "carrier": True}
-else:
-    DIAMETERS = (1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 9.0)
-    SEEDS = (0, 1, 2, 3)
+else:  # GEARPD_DIAMETERS_MM="2,3", GEARPD_SEED_LIST="0,2": a part of the full setting
+    DIAMETERS = tuple(float(v) for v in
+                      os.environ.get("GEARPD_DIAMETERS_MM", "1,2,3,4,5").split(","))
+    SEEDS = tuple(int(v) for v in os.environ.get("GEARPD_SEED_LIST", "0,1,2,3").split(","))
     BASE_RPM = 600.0
     LOAD_CLASSES = (1, 2, 3, 4, 5, 6, 7)
     SPEEDS = (200.0, 400.0, 800.0, 1000.0, 1200.0)
     SPEED_DIAMETERS = DIAMETERS
-    EXTRA_SEEDS = SEEDS
+    EXTRA_SEEDS = tuple(s for s in SEEDS if s in (0, 1))  # Figs. 18–19: seeds 0 and 1
     common = {"hole_depth_mm": 10.0, "excitation": "gear", "gear_preset": "xiao2016", "load_class": 4,
                   "settle": 0.02, "carrier": True}
 
@@ -129,26 +134,30 @@ print(f"{len(cases)} cases; per diameter (dt s, cadence): "
                   for d, v in settings.items()))
 
 # %%
-results = []
-for k, (tag, cfg) in enumerate(cases):
-    dt, cadence = settings[cfg.diameter_mm]
-    if dt is not None:
-        cfg = cfg.replace(dt=dt)
-    try:
-        res = gp.simulate(cfg, progress=not QUICK, rebuild_every=cadence,
-                          min_pairs_per_particle=PAIRS)
-    except ValueError as e:
-        if QUICK:
-            raise
-        print(f"skipped d={cfg.diameter_mm:g} mm, {cfg.rpm:g} rpm, seed {cfg.seed}: {e}")
-        continue
-    row = dict(res.summary, tag=tag, sine_accel=cfg.sine_accel)
-    results.append((res, row))
-    if not QUICK or k < 3:
-        print(f"{tag:5s} d={cfg.diameter_mm:g} mm {cfg.rpm:g} rpm seed {cfg.seed}: "
-              f"N={row['n_particles']}, dissipated {row['dissipated_J']['total']:.3e} J, "
-              f"collisions {row['collisions']}, compile {row['compile_time_s']:.1f} s")
-rows = [r for _, r in results]
+# Fig. 16 draws the base cases' seed-0 dissipation histories: `run_cases` keeps them in the rows.
+def keep_history(c):  # the base condition (600 rpm, class 4 or the base shaker amplitude), seed 0
+    return c.rpm == BASE_RPM and c.seed == 0 and c.load_class == 4 and c.sine_accel == 200.0
+
+
+ROWS_IN = None if QUICK else os.environ.get("GEARPD_ROWS_IN")
+if ROWS_IN:  # draw recorded runs (a glob of ROWS_OUT files) without simulating
+    rows = gp.read_cases(ROWS_IN)
+    SEEDS = tuple(sorted({r["seed"] for r in rows if r["tag"] == "base"}))
+    print(f"read {len(rows)} cases from {ROWS_IN}")
+else:
+    rows = []
+    for d in DIAMETERS:  # a diameter's cases share its time step and cadence (one program)
+        dt, cadence = settings[d]
+        mine = [(t, c if dt is None else c.replace(dt=dt)) for t, c in cases if c.diameter_mm == d]
+        rows += gp.run_cases([c for _, c in mine], tags=[t for t, _ in mine], history=keep_history,
+                             out=os.environ.get("GEARPD_ROWS_OUT") if not QUICK else None,
+                             progress=not QUICK, rebuild_every=cadence, min_pairs_per_particle=PAIRS)
+    for r in rows[:3] if QUICK else rows:
+        print(f"{r['tag']:5s} d={r['diameter_mm']:g} mm {r['rpm']:g} rpm class {r['load_class']} "
+              f"seed {r['seed']}: N={r['n_particles']}, dissipated {r['dissipated_J']['total']:.3e} J, "
+              f"collisions {r['collisions']}, compile {r['compile_time_s']:.1f} s")
+for r in rows:
+    r.setdefault("sine_accel", r["config"]["sine_accel"])
 print(f"ran {len(rows)} cases in {time.process_time() - CPU0:.1f} s CPU, "
       f"{time.perf_counter() - WALL0:.1f} s wall")
 
@@ -172,15 +181,18 @@ print("max energy balance error "
 # included); ours counts from the end of settling.
 
 # %%
-hist = {f"{r['diameter_mm']:g} mm": res for res, r in results
-        if r["tag"] == "base" and r["seed"] == SEEDS[0]}
-fig = gp.plot_dissipation_history(hist, mesh_period=mesh_period(BASE_RPM))
-save(fig, "04_dissipation_history.png")
-for res in hist.values():
-    rec = res.records
+hist = {f"{r['diameter_mm']:g} mm": r for r in rows if "history" in r}
+assert hist or (not QUICK and 0 not in SEEDS), "no case kept its history"
+if hist:
+    fig = gp.plot_dissipation_history(hist, mesh_period=mesh_period(BASE_RPM))
+    save(fig, "04_dissipation_history.png")
+else:  # a part of the full setting without seed 0 (GEARPD_SEED_LIST="1,3")
+    print("no seed-0 base case here: Fig. 16 is drawn by the part that runs seed 0")
+for r in hist.values():
+    rec = {k: np.asarray(v) for k, v in r["history"].items()}
     tot = rec["dissip_normal"] + rec["dissip_tangential"] + rec["dissip_rolling"]
     assert np.all(np.diff(tot) >= -1e-15), "cumulative dissipation decreased"
-    np.testing.assert_allclose(tot[-1], res.summary["dissipated_J"]["total"], rtol=1e-9)
+    np.testing.assert_allclose(tot[-1], r["dissipated_J"]["total"], rtol=1e-9)
 
 # %% [markdown]
 # ## Collisions per size (Fig. 17) and the normal / tangential / rolling split
@@ -223,5 +235,7 @@ for g, s in gp.aggregate(speed_rows, "rpm", "dissipated_J.total", "diameter_mm")
 stats = gp.aggregate(base, "diameter_mm", "dissipated_J.total")[None]
 print("base ensemble (J): " + ", ".join(f"{d:g} mm {m:.2e} ± {e:.1e}"
                                         for d, m, e in zip(stats["x"], stats["mean"], stats["stderr"])))
-assert np.all(stats["n"] == len(SEEDS)) and np.all(np.isfinite(stats["stderr"]))
+# every seed where its packing could be placed (seed 3 cannot pack ten 5 mm spheres)
+assert np.all(stats["n"] >= min(2, len(SEEDS))) and np.all(stats["n"] <= len(SEEDS))
+assert np.all(np.isfinite(stats["mean"]))
 print(f"notebook: {time.process_time() - CPU0:.1f} s CPU, {time.perf_counter() - WALL0:.1f} s wall")

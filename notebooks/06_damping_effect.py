@@ -27,8 +27,10 @@
 # settling, ten mesh periods measured (the carrier's natural period is 0.1–0.2 s, so De needs long
 # windows), 4 seeds: 120 cases. Parts of it: `GEARPD_DIAMETERS_MM="2,3,4,5"`, `GEARPD_SEEDS=2`
 # (seeds 0…n−1) or `GEARPD_SEED_LIST="1"` (one process per seed on a multi-core machine),
-# `GEARPD_ROWS_OUT=rows.json` (the summaries); `GEARPD_ROWS_IN="dir/*.json"` draws such files
-# without simulating (the recorded run: `benchmarks/results/damping/`). Measured with the
+# `GEARPD_ROWS_OUT=rows.jsonl` (`gp.run_cases`' rows file: each case's summary appended as it
+# finishes; a rerun resumes from it); `GEARPD_ROWS_IN="dir/*.json*"` draws such files without
+# simulating (the recorded run: `benchmarks/results/damping/`). The same cases from the command
+# line: `gearpd cases` (docs/results.md §6). Measured with the
 # native kernel on the 2-core machine, two processes at a time (`docs/results.md` §6): 1 mm
 # 12.7–13.7 min per seed, 2–5 mm 3.5–6.5 min per seed — ≈ 70 min of one core for the whole
 # setting. Seed 3's packing cannot place ten 5 mm spheres: those cases are skipped (printed).
@@ -100,32 +102,19 @@ def run_all():
         else:
             settings[d] = (None, None)
     rows = []
-    for cfg in cases:
-        dt, cadence = settings[cfg.diameter_mm]
-        try:
-            res = gp.simulate(cfg if dt is None else cfg.replace(dt=dt), progress=not QUICK,
-                              rebuild_every=cadence, min_pairs_per_particle=PAIRS)
-        except ValueError as e:  # this seed's random packing cannot place the bed (5 mm, seed 3)
-            if QUICK or not str(e).startswith("fill:"):
-                raise
-            print(f"skipped {cfg.diameter_mm:g} mm, {cfg.rpm:g} rpm, seed {cfg.seed}: {e}")
-            continue
-        rows.append(res.summary)
+    for d in DIAMETERS:  # a diameter's cases share its time step and cadence
+        dt, cadence = settings[d]
+        # a seed whose random packing cannot place the bed (5 mm, seed 3) is skipped, printed
+        rows += gp.run_cases([c if dt is None else c.replace(dt=dt) for c in cases if c.diameter_mm == d],
+                             out=None if QUICK else os.environ.get("GEARPD_ROWS_OUT"),
+                             progress=not QUICK, rebuild_every=cadence, min_pairs_per_particle=PAIRS)
     return rows
 
 
 if os.environ.get("GEARPD_ROWS_IN") and not QUICK:  # draw recorded runs: a glob of ROWS_OUT files
-    import glob
-    import json
-
-    rows = [r for f in sorted(glob.glob(os.environ["GEARPD_ROWS_IN"])) for r in json.load(open(f))]
+    rows = gp.read_cases(os.environ["GEARPD_ROWS_IN"])
 else:
     rows = run_all()
-if os.environ.get("GEARPD_ROWS_OUT"):  # the summaries, for docs/results.md
-    import json
-
-    with open(os.environ["GEARPD_ROWS_OUT"], "w") as fh:
-        json.dump(rows, fh, indent=1, default=float)
 print(f"{len(rows)} cases in {time.process_time() - CPU0:.1f} s CPU, "
       f"{time.perf_counter() - WALL0:.1f} s wall")
 

@@ -1,0 +1,185 @@
+"""``gearpd cases``: a grid of :func:`simulate` cases (diameters × speeds × load classes × seeds)
+through :func:`run_cases`, rows in a resumable JSON-lines file, and the notebooks' figures from it.
+
+This is how the notebooks' full settings are run from the command line (docs/results.md): e.g.
+notebook 6's damping effect De is ``gearpd cases --diameters-mm 1:5:1 --rpm 200:1200:200
+--seeds 4 --preset xiao2016 --hole-depth-mm 10 --settle 0.02 --periods 10 --carrier --out
+de.jsonl --plot de.png``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import sys
+
+from .cli import _SIM_OPTIONS
+
+_GRID = ("diameter_mm", "rpm", "load_class", "seed")  # set by the grid options, not one value
+FIGURES = ("auto", "damping", "collisions", "split", "diameter", "speed", "history")
+_D = " (default: %(default)s)"
+
+
+def add_subparsers(sub) -> None:
+    p = sub.add_parser(
+        "cases", help="a grid of simulate cases to a resumable JSON-lines file, with figures",
+        description="Run `gearpd simulate` for every (diameter, speed, load class, seed) of a grid "
+        "in one process (cases that differ only in values share compiled programs); each case's "
+        "summary is appended to --out as one JSON line as soon as it finishes, and a rerun with "
+        "the same file skips the cases already there. Options not listed under the grid are "
+        "those of `gearpd simulate`, applied to every case.")
+    g = p.add_argument_group("the grid")
+    g.add_argument("--diameters-mm", default="3", help="particle diameters (mm), start:stop:step or "
+                   "a,b,c" + _D)
+    g.add_argument("--rpm", default="600", help="gear speeds (rev/min), start:stop:step or a,b,c" + _D)
+    g.add_argument("--load-classes", default="4", help="load classes 1–7 (gear excitation), "
+                   "start:stop:step or a,b,c" + _D)
+    g.add_argument("--seeds", type=int, default=2, help="packing seeds 0 … n−1 per case" + _D)
+    g.add_argument("--seed-list", default=None, help="these seeds instead, a,b,c (one process per "
+                   "list on a multi-core machine, each with its own --out)")
+    g.add_argument("--periods", type=float, default=None, help="measured window in mesh periods of "
+                   "a 24-tooth gear at each case's speed (overrides --duration; default: --duration)")
+    c = p.add_argument_group("every case (as `gearpd simulate`)")
+    for flag, key, typ, hlp in _SIM_OPTIONS:
+        if key not in _GRID:
+            c.add_argument(flag, dest=key, type=typ, default=None, help=hlp)
+    c.add_argument("--carrier", action="store_true", default=None,
+                   help="put the hole on the paper's equivalent carrier (Eq. 2) and report the "
+                   "damping effect De (Eq. 17) per case")
+    c.add_argument("--config", metavar="FILE.toml", help="read the case options from a TOML file "
+                   "(the keys of `gearpd simulate --config`); command-line options override it")
+    o = p.add_argument_group("output")
+    o.add_argument("--out", metavar="FILE.jsonl", required=True,
+                   help="rows file: one JSON summary per case (with its config), appended; resumed "
+                   "if it exists")
+    o.add_argument("--history", action="store_true", help="keep each case's cumulative "
+                   "dissipation per pair-list block in its row (for --figure history)")
+    o.add_argument("--plot", metavar="FILE.png", default=None,
+                   help="draw the figure chosen by --figure from every row in --out")
+    o.add_argument("--figure", choices=FIGURES, default="auto",
+                   help="damping: De vs speed and diameter (gearpd_jax.plot_damping_effect; "
+                   "needs --carrier); collisions: collision counts and energy per collision vs "
+                   "diameter (plot_collision_counts, Fig. 17); split: normal / tangential / "
+                   "rolling dissipation vs diameter (plot_dissipation_split); diameter: total "
+                   "dissipation vs diameter per load class (plot_dissipation_sweep, Fig. 18); "
+                   "speed: vs speed per diameter (Fig. 19); history: cumulative dissipation vs "
+                   "time (plot_dissipation_history, Fig. 16; needs --history); auto: damping with "
+                   "--carrier, else diameter with several diameters, else speed" + _D)
+    o.add_argument("--no-progress", action="store_true", help="no progress bars or case lines")
+    p.set_defaults(func=run_cases_cmd)
+
+
+def grid_configs(args) -> list:
+    """The grid's :class:`SimulationConfig` objects (all validated): ``ValueError`` naming the option."""
+    from optimize._cli import parse_range
+
+    from ._config import SimulationConfig
+
+    ds = parse_range(args.diameters_mm, "--diameters-mm")
+    rpms = parse_range(args.rpm, "--rpm")
+    lcs = parse_range(args.load_classes, "--load-classes")
+    if any(v != int(v) for v in lcs):
+        raise ValueError(f"--load-classes: expected integers, got {args.load_classes!r}")
+    if args.seed_list is not None:
+        try:
+            seeds = [int(v) for v in args.seed_list.split(",") if v.strip()]
+        except ValueError:
+            seeds = []
+        if not seeds or min(seeds) < 0:
+            raise ValueError(f"--seed-list: expected non-negative integers a,b,c, got {args.seed_list!r}")
+    else:
+        if args.seeds < 1:
+            raise ValueError(f"--seeds: expected a positive integer, got {args.seeds}")
+        seeds = list(range(args.seeds))
+    if args.periods is not None and not args.periods > 0:
+        raise ValueError(f"--periods: expected a positive number of mesh periods, got {args.periods}")
+    base = SimulationConfig.from_toml(args.config).to_dict() if args.config else {}
+    for _, key, _, _ in _SIM_OPTIONS:
+        if key not in _GRID and getattr(args, key) is not None:
+            base[key] = getattr(args, key)
+    if args.carrier:
+        base["carrier"] = True
+    flag = {"diameter_mm": "--diameters-mm", "rpm": "--rpm", "load_class": "--load-classes",
+            "seed": "--seed-list" if args.seed_list is not None else "--seeds"}
+    out = []
+    for d, n, lc, s in itertools.product(ds, rpms, lcs, seeds):
+        c = dict(base, diameter_mm=d, rpm=n, load_class=int(lc), seed=s)
+        if args.periods is not None:
+            if not n > 0:
+                raise ValueError(f"--periods: needs a positive --rpm, got {n:g}")
+            c["duration"] = args.periods * 60.0 / (24 * n)
+        try:
+            out.append(SimulationConfig.from_dict(c))
+        except ValueError as e:
+            key, sep, rest = str(e).partition(":")
+            raise ValueError(f"{flag[key]}:{rest}" if sep and key in flag else str(e)) from None
+    return out
+
+
+def _figure(kind, rows, carrier: bool):
+    from . import _plot
+
+    ds = {r["diameter_mm"] for r in rows}
+    if kind == "auto":
+        kind = "damping" if carrier else ("diameter" if len(ds) > 1 else "speed")
+    if kind == "damping":
+        return _plot.plot_damping_effect(rows)
+    if kind == "collisions":
+        return _plot.plot_collision_counts(rows)
+    if kind == "split":
+        return _plot.plot_dissipation_split(rows)
+    if kind == "diameter":
+        return _plot.plot_dissipation_sweep(rows, x="diameter_mm", by="load_class",
+                                            title="dissipation vs diameter")
+    if kind == "speed":
+        return _plot.plot_dissipation_sweep(rows, x="rpm", by="diameter_mm",
+                                            title="dissipation vs speed")
+    hist = [r for r in rows if "history" in r]
+    if not hist:
+        raise ValueError("--figure: history needs rows run with --history")
+    return _plot.plot_dissipation_history(hist, labels=[
+        f"{r['diameter_mm']:g} mm, {r['rpm']:g} rpm, seed {r['seed']}" for r in hist])
+
+
+def run_cases_cmd(args) -> int:
+    configs = grid_configs(args)  # every input checked before anything runs
+    if args.plot is not None:
+        from optimize._cli import check_plot_path
+
+        check_plot_path(args.plot)
+        if args.figure == "damping" and not any(c.carrier for c in configs):
+            raise ValueError("--figure: damping needs --carrier")
+        if args.figure == "history" and not args.history:
+            raise ValueError("--figure: history needs --history")
+    from ._cases import read_cases, run_cases
+
+    print(f"gearpd: {len(configs)} case(s) → {args.out}", file=sys.stderr)
+    rows = run_cases(configs, out=args.out, progress=not args.no_progress,
+                     history=(lambda c: True) if args.history else None)
+    print(f"gearpd: {len(rows)} case(s) in {args.out} ({len(configs) - len(rows)} skipped)",
+          file=sys.stderr)
+    _print_rows(rows)
+    if args.plot is not None:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        every = read_cases(args.out)
+        if not every:
+            raise ValueError(f"--plot: no case in {args.out} ran (all were skipped)")
+        fig = _figure(args.figure, every, any(c.carrier for c in configs))
+        fig.savefig(args.plot, dpi=120)
+        print(f"gearpd: figure written to {args.plot}", file=sys.stderr)
+    return 0
+
+
+def _print_rows(rows, file=sys.stdout) -> None:
+    """One line per case: the grid values, N, the dissipation (J) and De when there is one."""
+    print(" d (mm)    rpm class seed     N  dissipated (J)  per mesh cycle (J)  collisions      De (%)",
+          file=file)
+    for r in rows:
+        per = r.get("dissipated_per_cycle_J")
+        de = r.get("carrier", {}).get("De")
+        print(f"{r['diameter_mm']:7g} {r['rpm']:6g} {r['load_class']:5d} {r['seed']:4d} "
+              f"{r['n_particles']:5d}  {r['dissipated_J']['total']:14.4e}  "
+              f"{per if per is not None else float('nan'):18.4e}  "
+              f"{sum(r['collisions'].values()):10d}  {100 * de if de is not None else float('nan'):10.2f}",
+              file=file)

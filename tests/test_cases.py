@@ -1,0 +1,111 @@
+"""``run_cases`` / ``read_cases`` (a grid of simulate runs in a resumable JSON-lines file) and
+``gearpd cases``."""
+
+import json
+
+import matplotlib
+import numpy as np
+import pytest
+
+import gearpd_jax as gp
+from gearpd_jax import _simulate, cli
+
+matplotlib.use("Agg")
+
+TINY = dict(diameter_mm=3.0, hole_depth_mm=10.0, duration=0.0005, settle=0.0005, excitation="sine")
+
+
+def _no_simulate(*a, **k):
+    raise AssertionError("simulate was called for a case already in the file")
+
+
+def test_rows_are_written_resumed_and_match_simulate(tmp_path, monkeypatch):
+    out = tmp_path / "rows.jsonl"
+    cfgs = [gp.SimulationConfig(**TINY, seed=s) for s in (0, 1)]
+    rows = gp.run_cases(cfgs, out=out, tags=["a", "b"], progress=False,
+                        history=lambda c: c.seed == 0)
+    assert [r["seed"] for r in rows] == [0, 1] and [r["tag"] for r in rows] == ["a", "b"]
+    assert len(out.read_text().splitlines()) == 2
+    # the row is simulate's summary of that config (an independent run of the same case)
+    ref = gp.simulate(cfgs[1], progress=False).summary
+    assert rows[1]["dissipated_J"]["total"] == pytest.approx(ref["dissipated_J"]["total"], rel=1e-12)
+    assert rows[1]["collisions"] == ref["collisions"]
+    assert gp.SimulationConfig.from_dict(rows[1]["config"]) == cfgs[1]
+    # history kept only where asked; its cumulative total ends at the summary's total
+    assert "history" not in rows[1]
+    h = rows[0]["history"]
+    total = np.add(np.add(h["dissip_normal"], h["dissip_tangential"]), h["dissip_rolling"])
+    assert len(h["t"]) == len(total) > 1
+    assert total[-1] == pytest.approx(rows[0]["dissipated_J"]["total"], rel=1e-9)
+    gp.plot_dissipation_history(rows[:1])  # draws from a row's history
+    # rerun with the same file: nothing is simulated, the same rows come back
+    monkeypatch.setattr(_simulate, "simulate", _no_simulate)
+    again = gp.run_cases(cfgs, out=out, progress=False)
+    assert again == json.loads(json.dumps(rows))
+    assert gp.read_cases(str(tmp_path / "*.jsonl")) == again
+
+
+def test_unplaceable_packing_is_skipped_recorded_and_not_retried(tmp_path, monkeypatch):
+    out = tmp_path / "rows.jsonl"
+    bad = gp.SimulationConfig(**{**TINY, "diameter_mm": 6.0})  # six 6 mm spheres in a 10 mm deep hole
+    msgs = []
+    assert gp.run_cases([bad], out=out, progress=False, log=msgs.append) == []
+    assert any("skipped" in m and "6 mm" in m for m in msgs)
+    line = json.loads(out.read_text())
+    assert line["skipped"].startswith("fill:")
+    monkeypatch.setattr(_simulate, "simulate", _no_simulate)
+    assert gp.run_cases([bad], out=out, progress=False) == [] and gp.read_cases(out) == []
+
+
+def test_interrupted_last_line_is_ignored_and_that_case_reruns(tmp_path):
+    out = tmp_path / "rows.jsonl"
+    cfg = gp.SimulationConfig(**TINY)
+    out.write_text('{"config": {"diameter_mm": 3.0, "fi')  # a write cut off by a kill
+    rows = gp.run_cases([cfg], out=out, progress=False)
+    assert len(rows) == 1 and len(gp.read_cases(out)) == 1
+
+
+def test_bad_arguments_are_named():
+    with pytest.raises(ValueError, match="configs"):
+        gp.run_cases([dict(TINY)], progress=False)
+    with pytest.raises(ValueError, match="tags"):
+        gp.run_cases([gp.SimulationConfig(**TINY)], tags=["a", "b"], progress=False)
+
+
+def _cases(*args):
+    return cli.main(["cases", *args])
+
+
+def test_cli_grid_rows_and_figure(tmp_path, capsys):
+    out, png = tmp_path / "de.jsonl", tmp_path / "de.png"
+    rc = _cases("--diameters-mm", "3", "--rpm", "600,1200", "--seeds", "1", "--excitation", "sine",
+                "--hole-depth-mm", "10", "--settle", "0.0005", "--periods", "0.5", "--carrier",
+                "--out", str(out), "--plot", str(png), "--no-progress")
+    assert rc == 0
+    rows = gp.read_cases(out)
+    assert sorted(r["rpm"] for r in rows) == [600.0, 1200.0]
+    for r in rows:  # --periods: half a mesh period of a 24-tooth gear at each speed
+        assert r["config"]["duration"] == pytest.approx(0.5 * 60 / (24 * r["rpm"]))
+        assert r["config"]["carrier"] and np.isfinite(r["carrier"]["De"])
+    assert png.stat().st_size > 0
+    table = capsys.readouterr().out
+    assert "De (%)" in table and len(table.strip().splitlines()) == 3
+
+
+@pytest.mark.parametrize("args, flag", [
+    (["--diameters-mm", "0"], "--diameters-mm"),
+    (["--rpm", "x"], "--rpm"),
+    (["--load-classes", "8"], "--load-classes"),
+    (["--seed-list", "-1"], "--seed-list"),
+    (["--periods", "0"], "--periods"),
+    (["--fill", "1.5"], "--fill"),
+    (["--plot", "f.txt"], "--plot"),
+    (["--plot", "f.png", "--figure", "history"], "--figure"),
+])
+def test_cli_bad_input_is_refused_before_running(args, flag, tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(_simulate, "simulate", _no_simulate)
+    monkeypatch.chdir(tmp_path)
+    assert _cases("--out", str(tmp_path / "x.jsonl"), *args) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("gearpd: error:") and flag in err
+    assert not (tmp_path / "x.jsonl").exists()
