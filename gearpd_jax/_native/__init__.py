@@ -2,7 +2,7 @@
 
 ``contacts.cc`` evaluates every particle–particle and particle–wall contact of one step in one
 loop (what LIGGGHTS does) and is called from jitted code as an XLA FFI custom call. It is
-compiled on first use with the system C++ compiler (``$CXX``, else ``g++``/``c++``) against
+compiled on first use with the system C++ compiler (``$CXX``, else ``g++``/``c++``; C++20) against
 jaxlib's FFI headers and cached in ``$GEARPD_NATIVE_DIR`` (default
 ``~/.cache/gearpd_jax/native``), keyed by the source, the jaxlib version, the compiler flags and
 this CPU. Without a compiler the library falls back to the pure-JAX kernel (same results,
@@ -24,7 +24,11 @@ import tempfile
 import warnings
 
 _SRC = os.path.join(os.path.dirname(__file__), "contacts.cc")
-_FLAGS = ["-O3", "-march=native", "-fno-math-errno", "-std=c++17", "-shared", "-fPIC", "-w"]
+# -mprefer-vector-width=512: the pair loop's contact law runs in SIMD lanes (8 contacts at a time);
+# with AVX-512 one register holds all 8 doubles (measured +13-20 % on a settled 1 mm bed,
+# docs/performance.md); without AVX-512 the flag does nothing.
+_FLAGS = ["-O3", "-march=native", "-mprefer-vector-width=512", "-fno-math-errno", "-std=c++20",
+          "-shared", "-fPIC", "-w"]
 KERNELS = ("Contacts", "Block", "BlockJvp", "Rebuild")  # handler symbols Gearpd<Kernel>F64 / F32
 
 

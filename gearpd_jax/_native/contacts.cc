@@ -3,8 +3,13 @@
 // The specification is the pure-JAX reference, gearpd_jax._integrate.contacts_reference
 // (particle pairs from the half pair list, then the three walls of the cylindrical hole), with
 // the contact laws of gearpd_jax._contact. Each contact is evaluated once and writes all its
-// outputs; the tests compare every output with the reference. Tangents are not computed here:
-// the Python wrapper's custom_jvp differentiates the reference instead.
+// outputs; the tests compare every output with the reference. Forward-mode tangents run the same
+// templated code on dual numbers (BlockJvp); reverse mode differentiates the reference.
+//
+// The pair loop (float types) first keeps the active pairs, then evaluates the contact law on
+// kLanes of them at a time with the law's switches as template parameters, so the compiler turns
+// the lane loop into SIMD code; the scattering of forces and sums stays one contact at a time, in
+// the list's order. Built as C++20 (template lambdas dispatch the switches).
 //
 // Batched calls (jax.vmap with vmap_method="broadcast_all") stack members on leading axes; the
 // kernel loops over them.
@@ -112,10 +117,14 @@ inline T smooth_relu(T x, T eps) {
 template <typename T>
 inline T sat_m0(T eps) { return T(0.5) * (T(1) - sqrt(T(1) + eps * eps)); }
 template <typename T>
-inline T smooth_sat(T x, T eps, T m0) {  // m0 = sat_m0(eps), hoisted out of the contact loop
-  if (eps == 0) return std::min(x, T(1));
+inline T smooth_sat_nz(T x, T eps, T m0) {  // eps != 0; m0 = sat_m0(eps), hoisted out of the loop
   T m = T(0.5) * (x + T(1) - sqrt((x - T(1)) * (x - T(1)) + eps * eps));
   return (m - m0) / (T(1) - m0);
+}
+template <typename T>
+inline T smooth_sat(T x, T eps, T m0) {
+  if (eps == 0) return std::min(x, T(1));
+  return smooth_sat_nz(x, eps, m0);
 }
 
 template <typename T>
@@ -143,16 +152,24 @@ struct Out {
   bool touching, active;
 };
 
-// AbstractContactLaw.__call__ for one contact.
-template <typename T>
-__attribute__((always_inline)) inline Out<T> contact(const Law<T>& L, const Props<T>& p, T delta, V3<T> n, V3<T> v_rel,
-                      V3<T> w_rel, V3<T> xi) {
+// AbstractContactLaw.__call__ for one contact. The law's switches are template parameters so
+// that the lane loop below is free of control flow (the compiler then runs it in SIMD lanes):
+// LAW 0 Hertz-Mindlin / 1 linear, SHARP_OV overlap smoothing off, SHARP_FR Coulomb smoothing
+// off, ROLL rolling resistance on (mu_roll != 0: with mu_roll = 0 the reference's torque is 0).
+template <int LAW, bool SHARP_OV, bool SHARP_FR, bool ROLL, typename T>
+__attribute__((always_inline)) inline Out<T> contact_k(const Law<T>& L, const Props<T>& p, T delta,
+                                                       V3<T> n, V3<T> v_rel, V3<T> w_rel, V3<T> xi) {
   Out<T> o;
-  T d = smooth_relu(delta, L.eps_ov);
+  T d;
+  if constexpr (SHARP_OV) {
+    d = delta > 0 ? delta : T(0);
+  } else {
+    d = smooth_relu(delta, L.eps_ov);
+  }
   o.active = delta > L.cut;
   o.touching = delta > 0;
   T f_el, gamma_n, k_t, gamma_t, u_n;
-  if (L.law == 0) {
+  if constexpr (LAW == 0) {
     T rd = p.r_eff * d;
     T sqrt_rd = rd > 0 ? sqrt(rd) : T(0);
     T s_n = T(2) * p.e_star * sqrt_rd;
@@ -185,31 +202,76 @@ __attribute__((always_inline)) inline Out<T> contact(const Law<T>& L, const Prop
   T ftm = norm(f_trial);
   T limit = L.mu * std::max(fn, T(0));
   T x = safe_div(ftm, limit);
-  T lam = ftm > 0 ? safe_div(limit * smooth_sat(x, L.eps_fr, L.m0), ftm) : T(1);
-  if (!(limit > 0)) lam = 0;
+  T sat;
+  if constexpr (SHARP_FR) {
+    sat = std::min(x, T(1));
+  } else {
+    sat = smooth_sat_nz(x, L.eps_fr, L.m0);
+  }
+  T lam = ftm > 0 ? safe_div(limit * sat, ftm) : T(1);
+  lam = limit > 0 ? lam : T(0);
   V3<T> f_t = lam * f_trial;
-  o.xi = o.active ? lam * xi_trial : V3<T>{0, 0, 0};
+  // selects, not branches (an inactive contact's outputs are zero)
+  o.xi = V3<T>{o.active ? lam * xi_trial.x : T(0), o.active ? lam * xi_trial.y : T(0),
+               o.active ? lam * xi_trial.z : T(0)};
   T u_t = T(0.5) * k_t * dot(o.xi, o.xi);
 
   V3<T> tq{0, 0, 0};
-  if (L.rolling && L.mu_roll != 0) {  // mu_roll = 0: the reference's torque is exactly zero
+  if constexpr (ROLL) {
     T w_norm = norm(w_rel);
     T cap = L.mu_roll * p.r_eff * std::max(fn, T(0));
-    T mag = cap * smooth_sat(safe_div(p.i_eff * w_norm / L.dt, cap), L.eps_fr, L.m0);
+    T xr = safe_div(p.i_eff * w_norm / L.dt, cap);
+    T satr;
+    if constexpr (SHARP_FR) {
+      satr = std::min(xr, T(1));
+    } else {
+      satr = smooth_sat_nz(xr, L.eps_fr, L.m0);
+    }
+    T mag = cap * satr;
     tq = T(-1) * (mag * safe_div(T(1), w_norm)) * w_rel;
   }
-  if (o.active) {
-    o.f_el = f_el * n;
-    o.f_nd = f_nd * n;
-    o.f_t = f_t;
-    o.tq_roll = tq;
-    o.u_n = u_n;
-    o.u_t = u_t;
-  } else {
-    o.f_el = o.f_nd = o.f_t = o.tq_roll = V3<T>{0, 0, 0};
-    o.u_n = o.u_t = 0;
-  }
+  auto sel = [&](V3<T> v) {
+    return V3<T>{o.active ? v.x : T(0), o.active ? v.y : T(0), o.active ? v.z : T(0)};
+  };
+  o.f_el = sel(f_el * n);
+  o.f_nd = sel(f_nd * n);
+  o.f_t = sel(f_t);
+  o.tq_roll = sel(tq);
+  o.u_n = o.active ? u_n : T(0);
+  o.u_t = o.active ? u_t : T(0);
   o.ratio = o.touching ? delta / p.r_eff : T(0);
+  return o;
+}
+
+// Calls f.template operator()<LAW, SHARP_OV, SHARP_FR, ROLL>() for the law's switches.
+template <typename T, typename Fn>
+inline void with_law(const Law<T>& L, Fn&& f) {
+  const bool sov = L.eps_ov == 0, sfr = L.eps_fr == 0, roll = L.rolling && L.mu_roll != 0;
+#define GEARPD_LAW(LAW)                                                          \
+  if (sov && sfr && roll) f.template operator()<LAW, true, true, true>();        \
+  else if (sov && sfr) f.template operator()<LAW, true, true, false>();          \
+  else if (sov && roll) f.template operator()<LAW, true, false, true>();         \
+  else if (sov) f.template operator()<LAW, true, false, false>();                \
+  else if (sfr && roll) f.template operator()<LAW, false, true, true>();         \
+  else if (sfr) f.template operator()<LAW, false, true, false>();                \
+  else if (roll) f.template operator()<LAW, false, false, true>();               \
+  else f.template operator()<LAW, false, false, false>();
+  if (L.law == 0) {
+    GEARPD_LAW(0)
+  } else {
+    GEARPD_LAW(1)
+  }
+#undef GEARPD_LAW
+}
+
+// One contact with the law's switches read at run time (the scalar loops).
+template <typename T>
+__attribute__((always_inline)) inline Out<T> contact(const Law<T>& L, const Props<T>& p, T delta,
+                                                     V3<T> n, V3<T> v_rel, V3<T> w_rel, V3<T> xi) {
+  Out<T> o;
+  with_law(L, [&]<int LAW, bool SOV, bool SFR, bool ROLL>() {
+    o = contact_k<LAW, SOV, SFR, ROLL>(L, p, delta, n, v_rel, w_rel, xi);
+  });
   return o;
 }
 
@@ -223,20 +285,12 @@ struct Sums {
   int32_t new_pp, new_pw;
 };
 
-// All contacts of one member at one instant. F (n, 15) receives per particle
-// [f_el, f_nd, f_t, tq_t, tq_roll]; histories and touching flags are updated in place (each
-// slot is read before it is written, by its own contact only).
+// The contacts of the pair list, one at a time (any T, the dual numbers of the tangent included).
 template <typename T>
-Sums<T> eval_contacts(int64_t n, int64_t np, const T* pos, const T* vel, const T* w, const T* r,
-                      const T* m, const T* in, const T* occ, const int32_t* ii, const int32_t* jj,
-                      T* xi, bool* touch, T* wxi, bool* wtouch, const T* par, const Law<T>& L,
-                      T* F, int64_t stride = 15) {
-  // one contiguous fill (the block overwrites the body-force columns 15-20 afterwards)
-  std::fill(F, F + stride * n, T(0));
-  Sums<T> s{0, 0, 0, 0, 0, 0};
-  T f_wall_y = 0;
-
-  // -- particle pairs (half list, padding j = n) --
+void pair_contacts_scalar(int64_t n, int64_t np, const T* pos, const T* vel, const T* w,
+                          const T* r, const T* m, const T* in, const T* occ, const int32_t* ii,
+                          const int32_t* jj, T* xi, bool* touch, const T* par, const Law<T>& L,
+                          T* F, int64_t stride, Sums<T>& s) {
   for (int64_t k = 0; k < np; ++k) {
     const int64_t i = ii[k], j = jj[k];
     if (!(j < n) || i < 0 || i >= n) {
@@ -291,6 +345,149 @@ Sums<T> eval_contacts(int64_t n, int64_t np, const T* pos, const T* vel, const T
     s.u_n += wij * o.u_n;
     s.u_t += wij * o.u_t;
     if (wij > 0) s.max_ov = std::max(s.max_ov, o.ratio);
+  }
+}
+
+// The same contacts for plain float types, kLanes at a time: a first pass keeps the active pairs
+// (an inactive pair's outputs are all zero), the contact law then runs over lanes of gathered
+// inputs (one SIMD register per quantity: the law is a chain of divisions and square roots, so
+// one contact at a time leaves the core waiting on latency), and the results are scattered back
+// one contact at a time in the list's order (the same sums in the same order as the scalar loop).
+constexpr int kLanes = 8;
+
+template <int LAW, bool SOV, bool SFR, bool ROLL, typename T>
+void pair_contacts_lanes(int64_t n, int64_t np, const T* pos, const T* vel, const T* w,
+                         const T* r, const T* m, const T* in, const T* occ, const int32_t* ii,
+                         const int32_t* jj, T* xi, bool* touch, const T* par, const Law<T>& L,
+                         T* F, int64_t stride, Sums<T>& s) {
+  static thread_local std::vector<int32_t> act;
+  act.clear();
+  act.reserve(np);
+  for (int64_t k = 0; k < np; ++k) {
+    const int64_t i = ii[k], j = jj[k];
+    bool on = j < n && i >= 0 && i < n;
+    if (on) {
+      V3<T> dvec = load(pos + 3 * i) - load(pos + 3 * j);
+      const T ri = r[i], rj = r[j];
+      const T reach = ri + rj - L.cut, d2 = dot(dvec, dvec);
+      if (reach > 0 && d2 > T(1.0001) * reach * reach) {
+        on = false;
+      } else {
+        T dist = d2 > 0 ? sqrt(d2) : T(0);
+        on = ri + rj - dist > L.cut;
+      }
+    }
+    if (on) {
+      act.push_back(int32_t(k));
+    } else {
+      store(xi + 3 * k, V3<T>{0, 0, 0});
+      touch[k] = false;
+    }
+  }
+  const int64_t na = int64_t(act.size());
+  const T Epp = par[kEpp], Gpp = par[kGpp], Ktpp = par[kKtpp];
+  for (int64_t b = 0; b < na; b += kLanes) {
+    const int cnt = int(std::min<int64_t>(kLanes, na - b));
+    alignas(64) T in_[22][kLanes];  // gathered inputs, one row per quantity
+    for (int l = 0; l < kLanes; ++l) {
+      const int64_t k = act[b + std::min(l, cnt - 1)];  // spare lanes repeat the last contact
+      const int64_t i = ii[k], j = jj[k];
+      for (int c = 0; c < 3; ++c) {
+        in_[c][l] = pos[3 * i + c] - pos[3 * j + c];
+        in_[3 + c][l] = vel[3 * i + c] - vel[3 * j + c];
+        in_[6 + c][l] = w[3 * i + c];
+        in_[9 + c][l] = w[3 * j + c];
+        in_[12 + c][l] = xi[3 * k + c];
+      }
+      in_[15][l] = r[i];
+      in_[16][l] = r[j];
+      in_[17][l] = m[i];
+      in_[18][l] = m[j];
+      in_[19][l] = in[i];
+      in_[20][l] = in[j];
+    }
+    alignas(64) T out[23][kLanes];
+    for (int l = 0; l < kLanes; ++l) {
+      V3<T> dvec{in_[0][l], in_[1][l], in_[2][l]};
+      const T ri = in_[15][l], rj = in_[16][l];
+      const T d2 = dot(dvec, dvec);
+      T dist = d2 > 0 ? sqrt(d2) : T(0);
+      V3<T> nrm = safe_div(T(1), dist) * dvec;
+      T delta = ri + rj - dist;
+      T half = T(0.5) * std::max(delta, T(0));
+      T li = ri - half, lj = rj - half;
+      V3<T> wi{in_[6][l], in_[7][l], in_[8][l]}, wj{in_[9][l], in_[10][l], in_[11][l]};
+      V3<T> v_rel = V3<T>{in_[3][l], in_[4][l], in_[5][l]} + cross(wi, (-li) * nrm) -
+                    cross(wj, lj * nrm);
+      const T mi = in_[17][l], mj = in_[18][l], Ii = in_[19][l], Ij = in_[20][l];
+      Props<T> p{ri * rj / (ri + rj), mi * mj / (mi + mj), Ii * Ij / (Ii + Ij), Epp, Gpp, Ktpp};
+      Out<T> o = contact_k<LAW, SOV, SFR, ROLL>(L, p, delta, nrm, v_rel, wi - wj,
+                                                 V3<T>{in_[12][l], in_[13][l], in_[14][l]});
+      V3<T> nxf = cross(nrm, o.f_t);
+      out[0][l] = o.f_el.x, out[1][l] = o.f_el.y, out[2][l] = o.f_el.z;
+      out[3][l] = o.f_nd.x, out[4][l] = o.f_nd.y, out[5][l] = o.f_nd.z;
+      out[6][l] = o.f_t.x, out[7][l] = o.f_t.y, out[8][l] = o.f_t.z;
+      out[9][l] = nxf.x, out[10][l] = nxf.y, out[11][l] = nxf.z;
+      out[12][l] = o.tq_roll.x, out[13][l] = o.tq_roll.y, out[14][l] = o.tq_roll.z;
+      out[15][l] = o.xi.x, out[16][l] = o.xi.y, out[17][l] = o.xi.z;
+      out[18][l] = o.u_n;
+      out[19][l] = o.u_t;
+      out[20][l] = o.ratio;
+      out[21][l] = o.touching ? T(1) : T(0);
+      out[22][l] = li;
+      in_[21][l] = lj;
+    }
+    for (int l = 0; l < cnt; ++l) {
+      const int64_t k = act[b + l];
+      const int64_t i = ii[k], j = jj[k];
+      auto v3 = [&](int q) { return V3<T>{out[3 * q][l], out[3 * q + 1][l], out[3 * q + 2][l]}; };
+      const V3<T> f_el = v3(0), f_nd = v3(1), f_t = v3(2), nxf = v3(3), tq = v3(4);
+      store(xi + 3 * k, v3(5));
+      const bool was = touch[k], touching = out[21][l] != 0;
+      touch[k] = touching;
+      const T li = out[22][l], lj = in_[21][l];
+      T wi_occ = occ[i], wj_occ = occ[j], wij = wi_occ * wj_occ;
+      T* Fi = F + stride * i;
+      T* Fj = F + stride * j;
+      add(Fi + 0, wj_occ * f_el);
+      add(Fi + 3, wj_occ * f_nd);
+      add(Fi + 6, wj_occ * f_t);
+      add(Fi + 9, (-li * wj_occ) * nxf);
+      add(Fi + 12, wj_occ * tq);
+      add(Fj + 0, (-wi_occ) * f_el);
+      add(Fj + 3, (-wi_occ) * f_nd);
+      add(Fj + 6, (-wi_occ) * f_t);
+      add(Fj + 9, (-lj * wi_occ) * nxf);
+      add(Fj + 12, (-wi_occ) * tq);
+      if (touching && !was && wij > 0) ++s.new_pp;
+      s.u_n += wij * out[18][l];
+      s.u_t += wij * out[19][l];
+      if (wij > 0) s.max_ov = std::max(s.max_ov, out[20][l]);
+    }
+  }
+}
+
+// All contacts of one member at one instant. F (n, 15) receives per particle
+// [f_el, f_nd, f_t, tq_t, tq_roll]; histories and touching flags are updated in place (each
+// slot is read before it is written, by its own contact only).
+template <typename T>
+Sums<T> eval_contacts(int64_t n, int64_t np, const T* pos, const T* vel, const T* w, const T* r,
+                      const T* m, const T* in, const T* occ, const int32_t* ii, const int32_t* jj,
+                      T* xi, bool* touch, T* wxi, bool* wtouch, const T* par, const Law<T>& L,
+                      T* F, int64_t stride = 15) {
+  // one contiguous fill (the block overwrites the body-force columns 15-20 afterwards)
+  std::fill(F, F + stride * n, T(0));
+  Sums<T> s{0, 0, 0, 0, 0, 0};
+  T f_wall_y = 0;
+
+  // -- particle pairs (half list, padding j = n) --
+  if constexpr (std::is_floating_point_v<T>) {
+    with_law(L, [&]<int LAW, bool SOV, bool SFR, bool ROLL>() {
+      pair_contacts_lanes<LAW, SOV, SFR, ROLL>(n, np, pos, vel, w, r, m, in, occ, ii, jj, xi, touch,
+                                               par, L, F, stride, s);
+    });
+  } else {
+    pair_contacts_scalar(n, np, pos, vel, w, r, m, in, occ, ii, jj, xi, touch, par, L, F, stride, s);
   }
 
   // -- walls: mantle, bottom plate, top plate; R* = R_i, m* = m_i --
