@@ -285,6 +285,30 @@ struct Sums {
   int32_t new_pp, new_pw;
 };
 
+// Slot k of the half pair list: is it a real pair (padding has j = n) whose contact is active?
+// Every output of an inactive pair is zero. The far-pair test before the square root is exact:
+// active <=> dist < ri + rj - cut.
+template <typename T>
+struct PairGeo {
+  V3<T> dvec;
+  T dist, delta;
+  bool active;
+};
+template <typename T>
+inline PairGeo<T> pair_geometry(int64_t n, int64_t i, int64_t j, const T* pos, const T* r,
+                                const Law<T>& L) {
+  PairGeo<T> g{{0, 0, 0}, 0, 0, false};
+  if (!(j < n) || i < 0 || i >= n) return g;
+  g.dvec = load(pos + 3 * i) - load(pos + 3 * j);
+  const T ri = r[i], rj = r[j];
+  const T reach = ri + rj - L.cut, d2 = dot(g.dvec, g.dvec);
+  if (reach > 0 && d2 > T(1.0001) * reach * reach) return g;
+  g.dist = d2 > 0 ? sqrt(d2) : T(0);
+  g.delta = ri + rj - g.dist;
+  g.active = g.delta > L.cut;
+  return g;
+}
+
 // The contacts of the pair list, one at a time (any T, the dual numbers of the tangent included).
 template <typename T>
 void pair_contacts_scalar(int64_t n, int64_t np, const T* pos, const T* vel, const T* w,
@@ -293,28 +317,14 @@ void pair_contacts_scalar(int64_t n, int64_t np, const T* pos, const T* vel, con
                           T* F, int64_t stride, Sums<T>& s) {
   for (int64_t k = 0; k < np; ++k) {
     const int64_t i = ii[k], j = jj[k];
-    if (!(j < n) || i < 0 || i >= n) {
+    const PairGeo<T> g = pair_geometry(n, i, j, pos, r, L);
+    if (!g.active) {
       store(xi + 3 * k, V3<T>{0, 0, 0});
       touch[k] = false;
       continue;
     }
-    V3<T> dvec = load(pos + 3 * i) - load(pos + 3 * j);
-    T ri = r[i], rj = r[j];
-    // cheap rejection of far pairs before the square root: active <=> dist < ri + rj - cut
-    const T reach = ri + rj - L.cut, d2 = dot(dvec, dvec);
-    if (reach > 0 && d2 > T(1.0001) * reach * reach) {
-      store(xi + 3 * k, V3<T>{0, 0, 0});
-      touch[k] = false;
-      continue;
-    }
-    T dist = d2 > 0 ? sqrt(d2) : T(0);
-    V3<T> nrm = safe_div(T(1), dist) * dvec;
-    T delta = ri + rj - dist;
-    if (!(delta > L.cut)) {  // not active: every output of the reference is masked to zero
-      store(xi + 3 * k, V3<T>{0, 0, 0});
-      touch[k] = false;
-      continue;
-    }
+    const T ri = r[i], rj = r[j], delta = g.delta;
+    V3<T> nrm = safe_div(T(1), g.dist) * g.dvec;
     T half = T(0.5) * std::max(delta, T(0));
     T li = ri - half, lj = rj - half;
     V3<T> wi = load(w + 3 * i), wj = load(w + 3 * j);
@@ -364,20 +374,7 @@ void pair_contacts_lanes(int64_t n, int64_t np, const T* pos, const T* vel, cons
   act.clear();
   act.reserve(np);
   for (int64_t k = 0; k < np; ++k) {
-    const int64_t i = ii[k], j = jj[k];
-    bool on = j < n && i >= 0 && i < n;
-    if (on) {
-      V3<T> dvec = load(pos + 3 * i) - load(pos + 3 * j);
-      const T ri = r[i], rj = r[j];
-      const T reach = ri + rj - L.cut, d2 = dot(dvec, dvec);
-      if (reach > 0 && d2 > T(1.0001) * reach * reach) {
-        on = false;
-      } else {
-        T dist = d2 > 0 ? sqrt(d2) : T(0);
-        on = ri + rj - dist > L.cut;
-      }
-    }
-    if (on) {
+    if (pair_geometry(n, int64_t(ii[k]), int64_t(jj[k]), pos, r, L).active) {
       act.push_back(int32_t(k));
     } else {
       store(xi + 3 * k, V3<T>{0, 0, 0});
@@ -388,7 +385,7 @@ void pair_contacts_lanes(int64_t n, int64_t np, const T* pos, const T* vel, cons
   const T Epp = par[kEpp], Gpp = par[kGpp], Ktpp = par[kKtpp];
   for (int64_t b = 0; b < na; b += kLanes) {
     const int cnt = int(std::min<int64_t>(kLanes, na - b));
-    alignas(64) T in_[22][kLanes];  // gathered inputs, one row per quantity
+    alignas(64) T in_[21][kLanes];  // gathered inputs, one row per quantity
     for (int l = 0; l < kLanes; ++l) {
       const int64_t k = act[b + std::min(l, cnt - 1)];  // spare lanes repeat the last contact
       const int64_t i = ii[k], j = jj[k];
@@ -406,7 +403,7 @@ void pair_contacts_lanes(int64_t n, int64_t np, const T* pos, const T* vel, cons
       in_[19][l] = in[i];
       in_[20][l] = in[j];
     }
-    alignas(64) T out[23][kLanes];
+    alignas(64) T out[24][kLanes];
     for (int l = 0; l < kLanes; ++l) {
       V3<T> dvec{in_[0][l], in_[1][l], in_[2][l]};
       const T ri = in_[15][l], rj = in_[16][l];
@@ -435,7 +432,7 @@ void pair_contacts_lanes(int64_t n, int64_t np, const T* pos, const T* vel, cons
       out[20][l] = o.ratio;
       out[21][l] = o.touching ? T(1) : T(0);
       out[22][l] = li;
-      in_[21][l] = lj;
+      out[23][l] = lj;
     }
     for (int l = 0; l < cnt; ++l) {
       const int64_t k = act[b + l];
@@ -445,7 +442,7 @@ void pair_contacts_lanes(int64_t n, int64_t np, const T* pos, const T* vel, cons
       store(xi + 3 * k, v3(5));
       const bool was = touch[k], touching = out[21][l] != 0;
       touch[k] = touching;
-      const T li = out[22][l], lj = in_[21][l];
+      const T li = out[22][l], lj = out[23][l];
       T wi_occ = occ[i], wj_occ = occ[j], wij = wi_occ * wj_occ;
       T* Fi = F + stride * i;
       T* Fj = F + stride * j;
