@@ -358,37 +358,100 @@ void pair_contacts_scalar(int64_t n, int64_t np, const T* pos, const T* vel, con
   }
 }
 
+// What a block's steps remember about its pair and wall slots between steps (one member, one
+// pair list). `live`: the slots of real pairs (padding, j = n, is zeroed at the first step and
+// never touched again); `phist` / `whist`: the slot may hold a nonzero history or touching flag
+// (it was active at the last step). An inactive slot's outputs are zero, so a slot that was
+// inactive at the last step needs no store; the first step (`primed` false) stores every slot.
+struct SlotCache {
+  std::vector<int32_t> live, pact, wact;  // pact / wact: this step's active pair / wall slots
+  std::vector<int32_t> li, lj;            // the live slots' particles
+  std::vector<double> lsum;               // and their r_i + r_j (a T value, exact as double)
+  std::vector<uint8_t> phist, whist;
+  bool primed = false;
+};
+
 // The same contacts for plain float types, kLanes at a time: a first pass keeps the active pairs
-// (an inactive pair's outputs are all zero), the contact law then runs over lanes of gathered
-// inputs (one SIMD register per quantity: the law is a chain of divisions and square roots, so
-// one contact at a time leaves the core waiting on latency), and the results are scattered back
-// one contact at a time in the list's order (the same sums in the same order as the scalar loop).
+// (an inactive pair's outputs are all zero; the test is pair_geometry's, run over lanes of
+// gathered positions), the contact law then runs over lanes of gathered inputs (one SIMD
+// register per quantity: the law is a chain of divisions and square roots, so one contact at a
+// time leaves the core waiting on latency), and the results are scattered back one contact at a
+// time in the list's order.
 constexpr int kLanes = 8;
 
 template <int LAW, bool SOV, bool SFR, bool ROLL, typename T>
 void pair_contacts_lanes(int64_t n, int64_t np, const T* pos, const T* vel, const T* w,
                          const T* r, const T* m, const T* in, const T* occ, const int32_t* ii,
                          const int32_t* jj, T* xi, bool* touch, const T* par, const Law<T>& L,
-                         T* F, int64_t stride, Sums<T>& s) {
-  static thread_local std::vector<int32_t> act;
-  act.clear();
-  act.reserve(np);
-  for (int64_t k = 0; k < np; ++k) {
-    if (pair_geometry(n, int64_t(ii[k]), int64_t(jj[k]), pos, r, L).active) {
-      act.push_back(int32_t(k));
-    } else {
-      store(xi + 3 * k, V3<T>{0, 0, 0});
-      touch[k] = false;
+                         T* F, int64_t stride, Sums<T>& s, SlotCache& cache) {
+  if (!cache.primed) {
+    cache.live.clear();
+    cache.phist.assign(np, 1);
+    cache.li.clear();
+    cache.lj.clear();
+    cache.lsum.clear();
+    for (int64_t k = 0; k < np; ++k) {
+      if (jj[k] < n && ii[k] >= 0 && ii[k] < n) {
+        cache.live.push_back(int32_t(k));
+        cache.li.push_back(ii[k]);
+        cache.lj.push_back(jj[k]);
+        cache.lsum.push_back(double(r[ii[k]] + r[jj[k]]));
+      } else {
+        store(xi + 3 * k, V3<T>{0, 0, 0});
+        touch[k] = false;
+        cache.phist[k] = 0;
+      }
     }
   }
-  const int64_t na = int64_t(act.size());
+  const int64_t nl = int64_t(cache.live.size());
+  cache.pact.resize(nl + kLanes);
+  int32_t* const act = cache.pact.data();
+  const int32_t* const live = cache.live.data();
+  const int32_t* const li = cache.li.data();
+  const int32_t* const lj = cache.lj.data();
+  const double* const lsum = cache.lsum.data();
+  uint8_t* const hist = cache.phist.data();
+  const T cut = L.cut;
+  int64_t na = 0;
+  constexpr int kChunk = 64;
+  for (int64_t b = 0; b < nl; b += kChunk) {
+    const int cnt = int(std::min<int64_t>(kChunk, nl - b));
+    alignas(64) T delta[kChunk];
+    for (int l = 0; l < cnt; ++l) {  // pair_geometry's test without its early exits
+      const int64_t i = li[b + l], j = lj[b + l];
+      const T dx = pos[3 * i] - pos[3 * j], dy = pos[3 * i + 1] - pos[3 * j + 1],
+              dz = pos[3 * i + 2] - pos[3 * j + 2];
+      const T d2 = dx * dx + dy * dy + dz * dz;
+      delta[l] = T(lsum[b + l]) - (d2 > 0 ? sqrt(d2) : T(0));
+    }
+    int64_t nb = na;
+    for (int l = 0; l < cnt; ++l) {  // compaction without a branch on the (unpredictable) test
+      act[nb] = live[b + l];
+      nb += delta[l] > cut;
+    }
+    for (int l = 0; l < cnt; ++l) {  // the slots that just became inactive
+      const int32_t k = live[b + l];
+      const uint8_t a = delta[l] > cut;
+      if (hist[k] > a) {
+        store(xi + 3 * k, V3<T>{0, 0, 0});
+        touch[k] = false;
+      }
+      hist[k] = a;
+    }
+    na = nb;
+  }
   const T Epp = par[kEpp], Gpp = par[kGpp], Ktpp = par[kKtpp];
+  // the sums in locals (the bool stores below may alias a reference's members)
+  T u_n = s.u_n, u_t = s.u_t, max_ov = s.max_ov;
+  int32_t new_pp = s.new_pp;
   for (int64_t b = 0; b < na; b += kLanes) {
     const int cnt = int(std::min<int64_t>(kLanes, na - b));
     alignas(64) T in_[21][kLanes];  // gathered inputs, one row per quantity
     for (int l = 0; l < kLanes; ++l) {
       const int64_t k = act[b + std::min(l, cnt - 1)];  // spare lanes repeat the last contact
       const int64_t i = ii[k], j = jj[k];
+      __builtin_prefetch(F + stride * j, 1);  // the scatter's rows, fetched while the law runs
+      __builtin_prefetch(F + stride * j + 8, 1);
       for (int c = 0; c < 3; ++c) {
         in_[c][l] = pos[3 * i + c] - pos[3 * j + c];
         in_[3 + c][l] = vel[3 * i + c] - vel[3 * j + c];
@@ -438,30 +501,156 @@ void pair_contacts_lanes(int64_t n, int64_t np, const T* pos, const T* vel, cons
       const int64_t k = act[b + l];
       const int64_t i = ii[k], j = jj[k];
       auto v3 = [&](int q) { return V3<T>{out[3 * q][l], out[3 * q + 1][l], out[3 * q + 2][l]}; };
-      const V3<T> f_el = v3(0), f_nd = v3(1), f_t = v3(2), nxf = v3(3), tq = v3(4);
+      const V3<T> f_el = v3(0), f_nd = v3(1), f_t = v3(2), nxf = v3(3);
       store(xi + 3 * k, v3(5));
       const bool was = touch[k], touching = out[21][l] != 0;
       touch[k] = touching;
       const T li = out[22][l], lj = out[23][l];
       T wi_occ = occ[i], wj_occ = occ[j], wij = wi_occ * wj_occ;
       T* Fi = F + stride * i;
-      T* Fj = F + stride * j;
       add(Fi + 0, wj_occ * f_el);
       add(Fi + 3, wj_occ * f_nd);
       add(Fi + 6, wj_occ * f_t);
       add(Fi + 9, (-li * wj_occ) * nxf);
-      add(Fi + 12, wj_occ * tq);
+      T* Fj = F + stride * j;
       add(Fj + 0, (-wi_occ) * f_el);
       add(Fj + 3, (-wi_occ) * f_nd);
       add(Fj + 6, (-wi_occ) * f_t);
       add(Fj + 9, (-lj * wi_occ) * nxf);
-      add(Fj + 12, (-wi_occ) * tq);
-      if (touching && !was && wij > 0) ++s.new_pp;
-      s.u_n += wij * out[18][l];
-      s.u_t += wij * out[19][l];
-      if (wij > 0) s.max_ov = std::max(s.max_ov, out[20][l]);
+      if constexpr (ROLL) {
+        const V3<T> tq = v3(4);
+        add(Fi + 12, wj_occ * tq);
+        add(Fj + 12, (-wi_occ) * tq);
+      }
+      new_pp += (touching && !was && wij > 0);
+      u_n += wij * out[18][l];
+      u_t += wij * out[19][l];
+      if (wij > 0) max_ov = std::max(max_ov, out[20][l]);
     }
   }
+  s.u_n = u_n;
+  s.u_t = u_t;
+  s.max_ov = max_ov;
+  s.new_pp = new_pp;
+}
+
+// The wall contacts (mantle, bottom plate, top plate; R* = R_i, m* = m_i) for plain float
+// types, in lanes like the pairs: slot q = 3 i + k of particle i and wall k. Sums in the order of
+// the scalar loop (particle by particle, walls in order).
+template <int LAW, bool SOV, bool SFR, bool ROLL, typename T>
+void wall_contacts_lanes(int64_t n, const T* pos, const T* vel, const T* w, const T* r,
+                         const T* m, const T* in, const T* occ, T* wxi, bool* wtouch, const T* par,
+                         const Law<T>& L, T* F, int64_t stride, Sums<T>& s, T& f_wall_y,
+                         SlotCache& cache) {
+  const T cav_r = par[kCavR], half_depth = T(0.5) * par[kCavDepth];
+  cache.wact.resize(3 * n + kLanes);
+  int32_t* const act = cache.wact.data();
+  uint8_t* const hist = cache.whist.data();
+  const T cut = L.cut;
+  int64_t na = 0;
+  constexpr int kChunk = 64;
+  for (int64_t b = 0; b < n; b += kChunk) {
+    const int cnt = int(std::min<int64_t>(kChunk, n - b));
+    alignas(64) T dl[3 * kChunk];  // slot order: particle b + l, wall k at 3 l + k
+    for (int l = 0; l < cnt; ++l) {
+      const int64_t i = b + l;
+      const T x = pos[3 * i], y = pos[3 * i + 1], z = pos[3 * i + 2], ri = r[i];
+      const T rho2 = x * x + y * y;
+      dl[3 * l] = ri + (rho2 > 0 ? sqrt(rho2) : T(0)) - cav_r;
+      dl[3 * l + 1] = ri - (z + half_depth);
+      dl[3 * l + 2] = ri - (half_depth - z);
+    }
+    int64_t nb = na;
+    const int32_t q0 = int32_t(3 * b);
+    for (int l = 0; l < 3 * cnt; ++l) {  // compaction without a branch on the test
+      act[nb] = q0 + l;
+      nb += dl[l] > cut;
+    }
+    for (int l = 0; l < 3 * cnt; ++l) {  // the slots that just became inactive
+      const int32_t q = q0 + l;
+      const uint8_t a = dl[l] > cut;
+      if (hist[q] > a) {
+        store(wxi + 3 * q, V3<T>{0, 0, 0});
+        wtouch[q] = false;
+      }
+      hist[q] = a;
+    }
+    na = nb;
+  }
+  const T Epw = par[kEpw], Gpw = par[kGpw], Ktpw = par[kKtpw];
+  T u_n = s.u_n, u_t = s.u_t, max_ov = s.max_ov, fy = f_wall_y;  // locals (see the pair loop)
+  int32_t new_pw = s.new_pw;
+  for (int64_t b = 0; b < na; b += kLanes) {
+    const int cnt = int(std::min<int64_t>(kLanes, na - b));
+    alignas(64) T in_[16][kLanes];
+    for (int l = 0; l < kLanes; ++l) {
+      const int64_t q = act[b + std::min(l, cnt - 1)], i = q / 3;
+      for (int c = 0; c < 3; ++c) {
+        in_[c][l] = pos[3 * i + c];
+        in_[3 + c][l] = vel[3 * i + c];
+        in_[6 + c][l] = w[3 * i + c];
+        in_[9 + c][l] = wxi[3 * q + c];
+      }
+      in_[12][l] = r[i];
+      in_[13][l] = m[i];
+      in_[14][l] = in[i];
+      in_[15][l] = T(q - 3 * i);
+    }
+    alignas(64) T out[22][kLanes];
+    for (int l = 0; l < kLanes; ++l) {
+      const T x = in_[0][l], y = in_[1][l], z = in_[2][l], ri = in_[12][l], wall = in_[15][l];
+      const T rho2 = x * x + y * y;
+      const T rho = rho2 > 0 ? sqrt(rho2) : T(0);
+      const T inv_rho = rho > 0 ? T(-1) / rho : T(0);
+      const bool mantle = wall == T(0), bottom = wall == T(1);
+      const V3<T> nk{mantle ? (rho > 0 ? inv_rho * x : T(-1)) : T(0),
+                     mantle ? inv_rho * y : T(0),
+                     mantle ? T(0) : (bottom ? T(1) : T(-1))};
+      const T delta = mantle ? ri + rho - cav_r : (bottom ? ri - (z + half_depth) : ri - (half_depth - z));
+      const T lw = ri - T(0.5) * std::max(delta, T(0));
+      const V3<T> wi{in_[6][l], in_[7][l], in_[8][l]};
+      const V3<T> vw = V3<T>{in_[3][l], in_[4][l], in_[5][l]} + cross(wi, (-lw) * nk);
+      Props<T> p{ri, in_[13][l], in_[14][l], Epw, Gpw, Ktpw};
+      Out<T> o = contact_k<LAW, SOV, SFR, ROLL>(L, p, delta, nk, vw, wi,
+                                                 V3<T>{in_[9][l], in_[10][l], in_[11][l]});
+      const V3<T> tq = (-lw) * cross(nk, o.f_t);
+      out[0][l] = o.f_el.x, out[1][l] = o.f_el.y, out[2][l] = o.f_el.z;
+      out[3][l] = o.f_nd.x, out[4][l] = o.f_nd.y, out[5][l] = o.f_nd.z;
+      out[6][l] = o.f_t.x, out[7][l] = o.f_t.y, out[8][l] = o.f_t.z;
+      out[9][l] = tq.x, out[10][l] = tq.y, out[11][l] = tq.z;
+      out[12][l] = o.tq_roll.x, out[13][l] = o.tq_roll.y, out[14][l] = o.tq_roll.z;
+      out[15][l] = o.xi.x, out[16][l] = o.xi.y, out[17][l] = o.xi.z;
+      out[18][l] = o.u_n;
+      out[19][l] = o.u_t;
+      out[20][l] = o.ratio;
+      out[21][l] = o.touching ? T(1) : T(0);
+    }
+    for (int l = 0; l < cnt; ++l) {
+      const int64_t q = act[b + l], i = q / 3;
+      auto v3 = [&](int c) { return V3<T>{out[3 * c][l], out[3 * c + 1][l], out[3 * c + 2][l]}; };
+      const V3<T> f_el = v3(0), f_nd = v3(1), f_t = v3(2);
+      store(wxi + 3 * q, v3(5));
+      const bool was = wtouch[q], touching = out[21][l] != 0;
+      wtouch[q] = touching;
+      T* Fi = F + stride * i;
+      add(Fi + 0, f_el);
+      add(Fi + 3, f_nd);
+      add(Fi + 6, f_t);
+      add(Fi + 9, v3(3));
+      if constexpr (ROLL) add(Fi + 12, v3(4));
+      const T wocc = occ[i];
+      fy += wocc * (f_el.y + f_nd.y + f_t.y);
+      new_pw += (touching && !was && wocc > 0);
+      u_n += wocc * out[18][l];
+      u_t += wocc * out[19][l];
+      if (wocc > 0) max_ov = std::max(max_ov, out[20][l]);
+    }
+  }
+  s.u_n = u_n;
+  s.u_t = u_t;
+  s.max_ov = max_ov;
+  s.new_pw = new_pw;
+  f_wall_y = fy;
 }
 
 // All contacts of one member at one instant. F (n, 15) receives per particle
@@ -471,23 +660,37 @@ template <typename T>
 Sums<T> eval_contacts(int64_t n, int64_t np, const T* pos, const T* vel, const T* w, const T* r,
                       const T* m, const T* in, const T* occ, const int32_t* ii, const int32_t* jj,
                       T* xi, bool* touch, T* wxi, bool* wtouch, const T* par, const Law<T>& L,
-                      T* F, int64_t stride = 15) {
-  // one contiguous fill (the block overwrites the body-force columns 15-20 afterwards)
-  std::fill(F, F + stride * n, T(0));
+                      T* F, int64_t stride = 15, SlotCache* cache = nullptr,
+                      bool zeroed = false) {
+  // one contiguous fill, unless the caller zeroed the contact columns (the block overwrites the
+  // body-force columns 15-20 afterwards)
+  if (!zeroed) std::fill(F, F + stride * n, T(0));
   Sums<T> s{0, 0, 0, 0, 0, 0};
   T f_wall_y = 0;
+  SlotCache once;  // a single evaluation (Contacts) stores every slot
+  SlotCache& c = cache ? *cache : once;
 
   // -- particle pairs (half list, padding j = n) --
   if constexpr (std::is_floating_point_v<T>) {
     with_law(L, [&]<int LAW, bool SOV, bool SFR, bool ROLL>() {
       pair_contacts_lanes<LAW, SOV, SFR, ROLL>(n, np, pos, vel, w, r, m, in, occ, ii, jj, xi, touch,
-                                               par, L, F, stride, s);
+                                               par, L, F, stride, s, c);
     });
   } else {
     pair_contacts_scalar(n, np, pos, vel, w, r, m, in, occ, ii, jj, xi, touch, par, L, F, stride, s);
   }
 
   // -- walls: mantle, bottom plate, top plate; R* = R_i, m* = m_i --
+  if (!c.primed) c.whist.assign(3 * n, 1);
+  if constexpr (std::is_floating_point_v<T>) {
+    with_law(L, [&]<int LAW, bool SOV, bool SFR, bool ROLL>() {
+      wall_contacts_lanes<LAW, SOV, SFR, ROLL>(n, pos, vel, w, r, m, in, occ, wxi, wtouch, par, L,
+                                               F, stride, s, f_wall_y, c);
+    });
+    s.f_p = -f_wall_y;
+    c.primed = true;
+    return s;
+  }
   const T cav_r = par[kCavR], half_depth = T(0.5) * par[kCavDepth];
   for (int64_t i = 0; i < n; ++i) {
     V3<T> x = load(pos + 3 * i), v = load(vel + 3 * i), wi = load(w + 3 * i);
@@ -502,10 +705,14 @@ Sums<T> eval_contacts(int64_t n, int64_t np, const T* pos, const T* vel, const T
     T wocc = occ[i];
     for (int k = 0; k < 3; ++k) {
       if (!(deltas[k] > L.cut)) {  // not active (see the pair loop)
-        store(wxi + 9 * i + 3 * k, V3<T>{0, 0, 0});
-        wtouch[3 * i + k] = false;
+        if (!c.primed || c.whist[3 * i + k]) {
+          store(wxi + 9 * i + 3 * k, V3<T>{0, 0, 0});
+          wtouch[3 * i + k] = false;
+          c.whist[3 * i + k] = 0;
+        }
         continue;
       }
+      c.whist[3 * i + k] = 1;
       T lw = ri - T(0.5) * std::max(deltas[k], T(0));
       V3<T> nk = normals[k];
       V3<T> vw = v + cross(wi, (-lw) * nk);
@@ -526,6 +733,7 @@ Sums<T> eval_contacts(int64_t n, int64_t np, const T* pos, const T* vel, const T
     }
   }
   s.f_p = -f_wall_y;  // force of the particles on the walls along y
+  c.primed = true;
   return s;
 }
 
@@ -590,30 +798,42 @@ enum { sT, sZ, sZdot, sZddot, sUn, sUt, sDn, sDt, sDr, sWbody, sA2, sMaxOv, kNSc
 
 // K velocity-Verlet steps with the energy ledger of one member: gearpd_jax._integrate.step, K
 // times. Forces (n, 21) per particle: [f_el, f_nd, f_t, tq_t, tq_roll, f_body, tq_body]. Every
-// array is updated in place; F1 is scratch of the same size as F0. S = T for the block, Dual<T>
-// for its tangent (BlockJvp).
+// array is updated in place. S = T for the block, Dual<T> for its tangent (BlockJvp).
 template <typename S>
-void block_steps(int64_t n, int64_t np, int64_t nk, S* pos, S* vel, S* w, S* F0, S* F1, S* xi,
+void block_steps(int64_t n, int64_t np, int64_t nk, S* pos, S* vel, S* w, S* F_out, S* xi,
                  bool* touch, S* path, S* wxi, bool* wtouch, S* sc, int32_t* cnt, const S* r,
                  const S* m, const S* in, const S* occ, const int32_t* ii, const S* par,
                  const S* kin, int32_t law, int32_t rolling, double eps_ov, double eps_fr,
                  int32_t frame, int32_t carrier, int32_t weighted) {
-  S* const F_out = F0;
+  // The steps keep the forces in rows of kRow >= 21 values, 64-byte aligned: the scatter's wide
+  // loads and stores of a row then never straddle cache lines, and the loads of a row written by
+  // the previous contact are served from the store buffer (21-value rows at 8-byte alignment made
+  // the pair scatter the slowest part of a step).
+  constexpr int64_t kRow = 24;
+  std::vector<S> fbuf(2 * n * kRow + 64);
+  S* F0 = fbuf.data();
+  while (reinterpret_cast<uintptr_t>(F0) % 64) ++F0;
+  S* F1 = F0 + n * kRow;
+  for (int64_t i = 0; i < n; ++i) std::copy_n(F_out + 21 * i, 21, F0 + kRow * i);
   const S dt = par[kDt], half_dt = S(0.5) * par[kDt];
   const S g0 = par[kGravity], pitch = par[kPitch], angle = par[kAngle];
   Law<S> L{law, rolling != 0, S(eps_ov), S(eps_fr), par[kBeta], par[kMu], par[kMuRoll], dt,
          active_cut<S>(eps_ov), sat_m0(S(eps_fr))};
   std::vector<S> dx(n * 6);          // displacements and rotations of the step
   std::vector<S> inv(2 * n);         // 1/m, 1/I
+  SlotCache cache;                   // the pair list is fixed for the block's steps
   for (int64_t i = 0; i < n; ++i) {
     inv[2 * i] = S(1) / m[i];
     inv[2 * i + 1] = S(1) / in[i];
   }
 
+  for (int64_t i = 0; i < n; ++i)  // the contacts of step 0 are summed into F1
+    for (int q = 0; q < 15; ++q) F1[kRow * i + q] = S(0);
+
   for (int64_t k = 0; k < nk; ++k) {
     // 1-2. kick and drift
     for (int64_t i = 0; i < n; ++i) {
-      const S* f = F0 + 21 * i;
+      const S* f = F0 + kRow * i;
       const S im = inv[2 * i], ii_ = inv[2 * i + 1];
       for (int c = 0; c < 3; ++c) {
         S force = f[c] + f[3 + c] + f[6 + c] + f[15 + c];
@@ -632,7 +852,7 @@ void block_steps(int64_t n, int64_t np, int64_t nk, S* pos, S* vel, S* w, S* F0,
 
     // 3. forces at the new instant
     Sums<S> s = eval_contacts<S>(n, np, pos, vel, w, r, m, in, occ, ii, ii + np, xi, touch,
-                                 wxi, wtouch, par, L, F1, 21);
+                                 wxi, wtouch, par, L, F1, kRow, &cache, true);
     const S theta = kin[6 * k], omega = kin[6 * k + 1], alpha = kin[6 * k + 2];
     const V3<S> acc{kin[6 * k + 3], kin[6 * k + 4], kin[6 * k + 5]};
     const S base = acc.y + pitch * alpha;
@@ -646,6 +866,10 @@ void block_steps(int64_t n, int64_t np, int64_t nk, S* pos, S* vel, S* w, S* F0,
     }
     const S w2 = omega * omega;
     const S sph = sin(theta + angle), cph = cos(theta + angle);
+    // 4. body forces, kick and the ledger (trapezoidal works of each force category over the
+    // step), one pass over the particles; the old forces' contact columns are then zeroed, as
+    // the next step's contacts are summed into that buffer.
+    S w_nd = 0, w_t = 0, w_roll = 0, w_body = 0;
     for (int64_t i = 0; i < n; ++i) {
       const S rx = pos[3 * i] + pitch, ry = pos[3 * i + 1];
       S ax, ay;
@@ -656,38 +880,19 @@ void block_steps(int64_t n, int64_t np, int64_t nk, S* pos, S* vel, S* w, S* F0,
         ax = w2 * rx;
         ay = -g0 + w2 * ry;
       }
-      S* f1 = F1 + 21 * i;
-      f1[15] = m[i] * (ax - hole.x);
-      f1[16] = m[i] * (ay - hole.y);
-      f1[17] = m[i] * (S(0) - hole.z);
-      f1[18] = 0;
-      f1[19] = 0;
-      f1[20] = frame == 0 ? in[i] * (-alpha) : S(0);
-    }
-
-    // 4. kick; the carrier
-    for (int64_t i = 0; i < n; ++i) {
-      const S* f = F1 + 21 * i;
+      S* c = F1 + kRow * i;
+      c[15] = m[i] * (ax - hole.x);
+      c[16] = m[i] * (ay - hole.y);
+      c[17] = m[i] * (S(0) - hole.z);
+      c[18] = 0;
+      c[19] = 0;
+      c[20] = frame == 0 ? in[i] * (-alpha) : S(0);
       const S im = inv[2 * i], ii_ = inv[2 * i + 1];
-      for (int c = 0; c < 3; ++c) {
-        vel[3 * i + c] += half_dt * (f[c] + f[3 + c] + f[6 + c] + f[15 + c]) * im;
-        w[3 * i + c] += half_dt * (f[9 + c] + f[12 + c] + f[18 + c]) * ii_;
+      for (int q = 0; q < 3; ++q) {
+        vel[3 * i + q] += half_dt * (c[q] + c[3 + q] + c[6 + q] + c[15 + q]) * im;
+        w[3 * i + q] += half_dt * (c[9 + q] + c[12 + q] + c[18 + q]) * ii_;
       }
-    }
-    if (carrier) {
-      sc[sZddot] = a_c - base;
-      sc[sZdot] = zdot_half + half_dt * sc[sZddot];
-      sc[sZ] = z_new;
-    } else {
-      sc[sZddot] = 0;
-      sc[sZdot] = zdot_half;
-    }
-
-    // the ledger: trapezoidal works of each force category over the step
-    S w_nd = 0, w_t = 0, w_roll = 0, w_body = 0;
-    for (int64_t i = 0; i < n; ++i) {
-      const S* a = F0 + 21 * i;
-      const S* c = F1 + 21 * i;
+      S* a = F0 + kRow * i;
       const S* d = dx.data() + 6 * i;
       S nd = 0, t = 0, roll = 0, body = 0;
       for (int q = 0; q < 3; ++q) {
@@ -696,11 +901,20 @@ void block_steps(int64_t n, int64_t np, int64_t nk, S* pos, S* vel, S* w, S* F0,
         roll += (a[12 + q] + c[12 + q]) * d[3 + q];
         body += (a[15 + q] + c[15 + q]) * d[q] + (a[18 + q] + c[18 + q]) * d[3 + q];
       }
+      for (int q = 0; q < 15; ++q) a[q] = S(0);
       const S wt = weighted ? occ[i] : S(1);
       w_nd += wt * nd;
       w_t += wt * t;
       w_roll += wt * roll;
       w_body += wt * body;
+    }
+    if (carrier) {
+      sc[sZddot] = a_c - base;
+      sc[sZdot] = zdot_half + half_dt * sc[sZddot];
+      sc[sZ] = z_new;
+    } else {
+      sc[sZddot] = 0;
+      sc[sZdot] = zdot_half;
     }
     sc[sDn] -= S(0.5) * w_nd;
     sc[sDt] -= S(0.5) * w_t + (s.u_t - sc[sUt]);
@@ -714,7 +928,7 @@ void block_steps(int64_t n, int64_t np, int64_t nk, S* pos, S* vel, S* w, S* F0,
     sc[sUt] = s.u_t;
     std::swap(F0, F1);
   }
-  if (F0 != F_out) std::copy_n(F0, n * 21, F_out);
+  for (int64_t i = 0; i < n; ++i) std::copy_n(F0 + kRow * i, 21, F_out + 21 * i);
 }
 
 // K velocity-Verlet steps (block_steps) for every member of a batch.
@@ -749,7 +963,6 @@ ffi::Error Block(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> a
       scal_b.element_count() != nb * kNScal || cnt_b.element_count() != nb * 2 ||
       occ_b.element_count() != nb * n || wxi_b.element_count() != nb * n * 9)
     return ffi::Error::InvalidArgument("gearpd block: inconsistent shapes");
-  std::vector<T> scratch(n * 21);
 
   for (int64_t b = 0; b < nb; ++b) {
     T* pos = pos_r->typed_data() + b * n * 3;
@@ -781,7 +994,7 @@ ffi::Error Block(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> a
     const int32_t* ii = idx_b.typed_data() + b * 2 * np;
     const T* par = par_b.typed_data() + b * kNBlockPar;
     const T* kin = kin_b.typed_data() + b * nk * 6;
-    block_steps<T>(n, np, nk, pos, vel, w, F0, scratch.data(), xi, touch, path, wxi, wtouch, sc,
+    block_steps<T>(n, np, nk, pos, vel, w, F0, xi, touch, path, wxi, wtouch, sc,
                    cnt, r, m, in, occ, ii, par, kin, law, rolling, eps_ov, eps_fr, frame, carrier,
                    weighted);
   }
@@ -846,7 +1059,6 @@ ffi::Error BlockJvp(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT
     tan[q] = t->typed_data();
   }
   std::vector<D> pos, vel, w, F0, xi, path, wxi, sc, r, m, in, occ, par, kin;
-  std::vector<D> scratch(n * 21);
   std::vector<char> touch(np), wtouch(n * 3);
   std::vector<int32_t> cnt(2);
   for (int64_t b = 0; b < nb; ++b) {
@@ -859,7 +1071,7 @@ ffi::Error BlockJvp(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT
     std::copy_n(touch_b.typed_data() + b * np, np, reinterpret_cast<bool*>(touch.data()));
     std::copy_n(wtouch_b.typed_data() + b * n * 3, n * 3, reinterpret_cast<bool*>(wtouch.data()));
     std::copy_n(cnt_b.typed_data() + b * 2, 2, cnt.data());
-    block_steps<D>(n, np, nk, pos.data(), vel.data(), w.data(), F0.data(), scratch.data(),
+    block_steps<D>(n, np, nk, pos.data(), vel.data(), w.data(), F0.data(),
                    xi.data(), reinterpret_cast<bool*>(touch.data()), path.data(), wxi.data(),
                    reinterpret_cast<bool*>(wtouch.data()), sc.data(), cnt.data(), r.data(),
                    m.data(), in.data(), occ.data(), idx_b.typed_data() + b * 2 * np, par.data(),
