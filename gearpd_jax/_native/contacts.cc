@@ -371,6 +371,28 @@ struct SlotCache {
   bool primed = false;
 };
 
+// One chunk of a slot pass: appends the slots slot(l) with margin[l] > cut (active) to act[na...]
+// without a branch on the (unpredictable) test, and zeroes the history and touching flag of the
+// slots that just became inactive (hist: active at the last step). Returns the new count.
+template <typename T, typename Slot>
+inline int64_t keep_active(int cnt, const T* margin, T cut, Slot slot, int32_t* act, int64_t na,
+                           uint8_t* hist, T* xi, bool* touch) {
+  for (int l = 0; l < cnt; ++l) {
+    act[na] = slot(l);
+    na += margin[l] > cut;
+  }
+  for (int l = 0; l < cnt; ++l) {
+    const int32_t k = slot(l);
+    const uint8_t a = margin[l] > cut;
+    if (hist[k] > a) {
+      store(xi + 3 * k, V3<T>{0, 0, 0});
+      touch[k] = false;
+    }
+    hist[k] = a;
+  }
+  return na;
+}
+
 // The same contacts for plain float types, kLanes at a time: a first pass keeps the active pairs
 // (an inactive pair's outputs are all zero; the test is pair_geometry's, run over lanes of
 // gathered positions), the contact law then runs over lanes of gathered inputs (one SIMD
@@ -424,21 +446,7 @@ void pair_contacts_lanes(int64_t n, int64_t np, const T* pos, const T* vel, cons
       const T d2 = dx * dx + dy * dy + dz * dz;
       delta[l] = T(lsum[b + l]) - (d2 > 0 ? sqrt(d2) : T(0));
     }
-    int64_t nb = na;
-    for (int l = 0; l < cnt; ++l) {  // compaction without a branch on the (unpredictable) test
-      act[nb] = live[b + l];
-      nb += delta[l] > cut;
-    }
-    for (int l = 0; l < cnt; ++l) {  // the slots that just became inactive
-      const int32_t k = live[b + l];
-      const uint8_t a = delta[l] > cut;
-      if (hist[k] > a) {
-        store(xi + 3 * k, V3<T>{0, 0, 0});
-        touch[k] = false;
-      }
-      hist[k] = a;
-    }
-    na = nb;
+    na = keep_active(cnt, delta, cut, [&](int l) { return live[b + l]; }, act, na, hist, xi, touch);
   }
   const T Epp = par[kEpp], Gpp = par[kGpp], Ktpp = par[kKtpp];
   // the sums in locals (the bool stores below may alias a reference's members)
@@ -560,22 +568,8 @@ void wall_contacts_lanes(int64_t n, const T* pos, const T* vel, const T* w, cons
       dl[3 * l + 1] = ri - (z + half_depth);
       dl[3 * l + 2] = ri - (half_depth - z);
     }
-    int64_t nb = na;
     const int32_t q0 = int32_t(3 * b);
-    for (int l = 0; l < 3 * cnt; ++l) {  // compaction without a branch on the test
-      act[nb] = q0 + l;
-      nb += dl[l] > cut;
-    }
-    for (int l = 0; l < 3 * cnt; ++l) {  // the slots that just became inactive
-      const int32_t q = q0 + l;
-      const uint8_t a = dl[l] > cut;
-      if (hist[q] > a) {
-        store(wxi + 3 * q, V3<T>{0, 0, 0});
-        wtouch[q] = false;
-      }
-      hist[q] = a;
-    }
-    na = nb;
+    na = keep_active(3 * cnt, dl, cut, [&](int l) { return q0 + l; }, act, na, hist, wxi, wtouch);
   }
   const T Epw = par[kEpw], Gpw = par[kGpw], Ktpw = par[kKtpw];
   T u_n = s.u_n, u_t = s.u_t, max_ov = s.max_ov, fy = f_wall_y;  // locals (see the pair loop)
