@@ -401,6 +401,23 @@ inline int64_t keep_active(int cnt, const T* margin, T cut, Slot slot, int32_t* 
 // time in the list's order.
 constexpr int kLanes = 8;
 
+// Lane l of a lane loop's output rows: forces f_el, f_nd, f_t (rows 0-8), the tangential torque
+// term (9-11), rolling torque (12-14), history (15-17), u_n, u_t, overlap ratio, touching (18-21).
+template <typename T, int R>
+__attribute__((always_inline)) inline void put_lane(T (&out)[R][kLanes], int l, const Out<T>& o,
+                                                    V3<T> tq) {
+  out[0][l] = o.f_el.x, out[1][l] = o.f_el.y, out[2][l] = o.f_el.z;
+  out[3][l] = o.f_nd.x, out[4][l] = o.f_nd.y, out[5][l] = o.f_nd.z;
+  out[6][l] = o.f_t.x, out[7][l] = o.f_t.y, out[8][l] = o.f_t.z;
+  out[9][l] = tq.x, out[10][l] = tq.y, out[11][l] = tq.z;
+  out[12][l] = o.tq_roll.x, out[13][l] = o.tq_roll.y, out[14][l] = o.tq_roll.z;
+  out[15][l] = o.xi.x, out[16][l] = o.xi.y, out[17][l] = o.xi.z;
+  out[18][l] = o.u_n;
+  out[19][l] = o.u_t;
+  out[20][l] = o.ratio;
+  out[21][l] = o.touching ? T(1) : T(0);
+}
+
 template <int LAW, bool SOV, bool SFR, bool ROLL, typename T>
 void pair_contacts_lanes(int64_t n, int64_t np, const T* pos, const T* vel, const T* w,
                          const T* r, const T* m, const T* in, const T* occ, const int32_t* ii,
@@ -492,16 +509,7 @@ void pair_contacts_lanes(int64_t n, int64_t np, const T* pos, const T* vel, cons
       Out<T> o = contact_k<LAW, SOV, SFR, ROLL>(L, p, delta, nrm, v_rel, wi - wj,
                                                  V3<T>{in_[12][l], in_[13][l], in_[14][l]});
       V3<T> nxf = cross(nrm, o.f_t);
-      out[0][l] = o.f_el.x, out[1][l] = o.f_el.y, out[2][l] = o.f_el.z;
-      out[3][l] = o.f_nd.x, out[4][l] = o.f_nd.y, out[5][l] = o.f_nd.z;
-      out[6][l] = o.f_t.x, out[7][l] = o.f_t.y, out[8][l] = o.f_t.z;
-      out[9][l] = nxf.x, out[10][l] = nxf.y, out[11][l] = nxf.z;
-      out[12][l] = o.tq_roll.x, out[13][l] = o.tq_roll.y, out[14][l] = o.tq_roll.z;
-      out[15][l] = o.xi.x, out[16][l] = o.xi.y, out[17][l] = o.xi.z;
-      out[18][l] = o.u_n;
-      out[19][l] = o.u_t;
-      out[20][l] = o.ratio;
-      out[21][l] = o.touching ? T(1) : T(0);
+      put_lane(out, l, o, nxf);
       out[22][l] = li;
       out[23][l] = lj;
     }
@@ -608,16 +616,7 @@ void wall_contacts_lanes(int64_t n, const T* pos, const T* vel, const T* w, cons
       Out<T> o = contact_k<LAW, SOV, SFR, ROLL>(L, p, delta, nk, vw, wi,
                                                  V3<T>{in_[9][l], in_[10][l], in_[11][l]});
       const V3<T> tq = (-lw) * cross(nk, o.f_t);
-      out[0][l] = o.f_el.x, out[1][l] = o.f_el.y, out[2][l] = o.f_el.z;
-      out[3][l] = o.f_nd.x, out[4][l] = o.f_nd.y, out[5][l] = o.f_nd.z;
-      out[6][l] = o.f_t.x, out[7][l] = o.f_t.y, out[8][l] = o.f_t.z;
-      out[9][l] = tq.x, out[10][l] = tq.y, out[11][l] = tq.z;
-      out[12][l] = o.tq_roll.x, out[13][l] = o.tq_roll.y, out[14][l] = o.tq_roll.z;
-      out[15][l] = o.xi.x, out[16][l] = o.xi.y, out[17][l] = o.xi.z;
-      out[18][l] = o.u_n;
-      out[19][l] = o.u_t;
-      out[20][l] = o.ratio;
-      out[21][l] = o.touching ? T(1) : T(0);
+      put_lane(out, l, o, tq);
     }
     for (int l = 0; l < cnt; ++l) {
       const int64_t q = act[b + l], i = q / 3;
