@@ -11,13 +11,16 @@ Parts:
   of 3 compiled calls; compile times are the first call minus that.
 * gradient cost and memory, one member (one speed, one packing): the forward run, the forward-mode
   derivative (one ``jvp``; with the reference tangent and with ``Model.tangent="native"``, the
-  C++ dual-number block), the whole design gradient d/d(diameter, fill, restitution) by
-  ``jacfwd`` with native tangents, and reverse mode with and without block checkpointing; run time
-  relative to the forward run, and XLA's compiled memory analysis (temporaries + arguments +
-  outputs, bytes) of each program.
+  C++ dual-number block), the whole design gradient d/d(diameter, fill, restitution) with native
+  tangents — by ``jacfwd`` and, as the ``forward`` estimator runs it, the value and the three
+  derivatives from one pass (``vmap`` of ``jvp`` with the value unbatched) — and reverse mode with
+  and without block checkpointing (``--skip reverse`` leaves those out: their compilation takes
+  minutes); run time (best of ``--grad-repeats`` calls) relative to the forward run, and XLA's
+  compiled memory analysis (temporaries + arguments + outputs, bytes) of each program.
 
     python benchmarks/batch.py                 # ≈ 3–6 min on the shared 2-core machine
     python benchmarks/batch.py --rpms 200:1200:200 --seeds 4 --duration 2e-3
+    python benchmarks/batch.py --skip vmap,sharded,reverse --grad-repeats 15   # gradient costs only
 """
 
 from __future__ import annotations
@@ -103,7 +106,8 @@ def _args(argv=None):
     p.add_argument("--hole-depth-mm", type=float, default=15.0)
     p.add_argument("--settle", type=float, default=5e-4)
     p.add_argument("--duration", type=float, default=1e-3)
-    p.add_argument("--skip", default="", help="comma list of parts to skip: vmap,sharded,memory")
+    p.add_argument("--skip", default="", help="comma list of parts to skip: vmap,sharded,memory,reverse")
+    p.add_argument("--grad-repeats", type=int, default=2, help="timed calls per gradient program (best)")
     p.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results", "batch.json"))
     return p.parse_args(argv)
 
@@ -179,16 +183,20 @@ def main(argv=None):
                                                             (jnp.ones_like(e),))),
             "jacfwd_3_design_variables_native": jax.jit(
                 lambda e: jax.jacfwd(design_value)(xj[:3].at[2].set(e))),
-            "reverse_checkpointed": jax.jit(jax.value_and_grad(lambda e: value(e, True))),
-            "reverse_no_checkpoint": jax.jit(jax.value_and_grad(lambda e: value(e, False))),
+            "value_and_3_design_variables_native": jax.jit(  # the forward estimator's pass
+                lambda e: jax.vmap(lambda t: jax.jvp(design_value, (xj[:3].at[2].set(e),), (t,)),
+                                   out_axes=(None, 0))(jnp.eye(3, dtype=xj.dtype))),
         }
+        if "reverse" not in skip:
+            progs["reverse_checkpointed"] = jax.jit(jax.value_and_grad(lambda e: value(e, True)))
+            progs["reverse_no_checkpoint"] = jax.jit(jax.value_and_grad(lambda e: value(e, False)))
         e0 = jnp.asarray(a.restitution)
         for name, f in progs.items():
             t1 = time.perf_counter()
             c = f.lower(e0).compile()
             comp = time.perf_counter() - t1
             mem = _memory(c)
-            out, run, _ = _twice(lambda c=c: c(e0), repeats=2)
+            out, run, _ = _twice(lambda c=c: c(e0), repeats=a.grad_repeats)
             grads[name] = {"run_s": run, "compile_s": comp, "memory": mem,
                            "value_or_grad": [float(x) for v in jax.tree.leaves(out) for x in np.ravel(v)]}
             print(json.dumps({name: grads[name]}), flush=True)

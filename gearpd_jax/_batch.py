@@ -293,7 +293,8 @@ def evaluate_speeds(spec: DesignSpec, rpms, diameter_mm, fill, restitution, fric
     first that many; 1: unsharded).
 
     Args:
-        grad: None, ``"forward"`` (``jacfwd`` per member, O(1) memory in time) or ``"reverse"``
+        grad: None, ``"forward"`` (``jacfwd`` per member on the native kernel's dual-number
+            block, ``Model.tangent="native"``: O(1) memory in time) or ``"reverse"``
             (``grad`` per member, block-checkpointed when ``checkpoint``): the pathwise
             derivative of each member's rollout — exact for the rollout, informative on short
             horizons only (see :mod:`gearpd_jax._estimators`).
@@ -332,6 +333,8 @@ def evaluate_speeds(spec: DesignSpec, rpms, diameter_mm, fill, restitution, fric
     stacked = jax.tree.leaves(batch.models)
     mask = tuple(bool(np.any(np.asarray(leaf) != np.asarray(leaf)[:1])) for leaf in stacked)
     shared = jax.tree.map(lambda leaf: leaf[0], batch.models)
+    if grad == "forward":  # the native dual-number block (the value and all directions in one pass)
+        shared = dataclasses.replace(shared, tangent="native")
     varying = tuple(leaf[r_idx[take]] for leaf, m in zip(stacked, mask) if m)
     pos = prep.pos[s_idx[take]]
     angles = prep.angles[h_idx[take]]

@@ -8,7 +8,8 @@ windowed costs are measured wall-clock ratios).
 
 * ``reverse`` / ``forward`` — exact pathwise derivative of the whole rollout (reverse mode with
   block checkpointing, or forward-mode ``jvp``; forward mode and ``windowed`` run the native
-  kernel's C++ dual-number block, ``Model.tangent="native"``, ~2.5 forward runs per variable).
+  kernel's C++ dual-number block, ``Model.tangent="native"``: the value and every varied
+  variable's derivative in one pass, ~1.3 forward runs for one variable, ~2–2.5 for three).
   Exact for the simulated rollout, and *useful only on short horizons* (about 1 ms of dense-bed
   contact dynamics; beyond that the tangent of the chaotic bed grows exponentially, see issue 4).
   The tool for calibrating contact parameters on impacts.
@@ -148,10 +149,11 @@ def _autodiff(spec, x, vary, mode, prep=None):
     if mode == "reverse":
         fn = eqx.filter_jit(jax.value_and_grad(f, has_aux=True))
     else:
-        def fwd(xv):
-            out, (tot, bad) = f(xv)
-            jac = jax.jacfwd(lambda z: f(z)[0])(xv)
-            return (out, (tot, bad)), jac
+        def fwd(xv):  # value and every direction from one pass (the primal is not batched)
+            basis = jnp.eye(xv.shape[0], dtype=xv.dtype)
+            out, jac, aux = jax.vmap(lambda t: jax.jvp(f, (xv,), (t,), has_aux=True),
+                                     out_axes=(None, 0, None))(basis)
+            return (out, aux), jac
         fn = eqx.filter_jit(fwd)
 
     def run():

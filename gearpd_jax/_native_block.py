@@ -10,10 +10,13 @@ rule, by ``Model.tangent``:
 * ``"reference"`` (default): the jvp of that JAX block, so ``jvp``/``grad`` (and checkpointing,
   ``vmap``) behave exactly as with the JAX kernel, at the JAX kernel's cost (~100x a native
   forward run);
-* ``"native"``: ``BlockJvp``, the same C++ steps on dual numbers (the tangent of every output,
-  branches on the primals as in JAX's jvp), ~2.5x a forward run per direction (the primal block
-  runs separately: a primal taken from the dual call would come out batched under ``jacfwd``'s
-  vmap of tangents, which JAX rejects); forward mode
+* ``"native"``: ``BlockJvp``, the same C++ steps on dual numbers: the block's outputs and their
+  tangents in K directions from one pass (branches on the primals as in JAX's jvp; the primal is
+  the dual pass's, equal to the forward block's to rounding). A ``custom_vmap`` turns a vmap over
+  tangents alone (``jacfwd``, or ``vmap`` of ``jvp`` with ``out_axes=None`` for the value) into
+  directions of one call, with the primal left unbatched, so the value and K derivatives cost one
+  pass (~1.3 forward runs for one direction, ~2-2.5 for three on the small damper case,
+  docs/performance.md); any other vmap (ensemble members) becomes members of the call. Forward mode
   only (``jvp``, ``jacfwd``, ``vmap`` of them): JAX cannot transpose an FFI call, so ``grad`` /
   ``vjp`` need ``"reference"``. (``jax.custom_derivatives.linear_call`` would give the native
   tangent a reference transpose, but JAX has no vmap rule for it, and with one registered here
@@ -31,10 +34,11 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.custom_batching import custom_vmap
 
 from . import _native
 from ._carrier import CarrierState
-from ._forces import PARAMS, _LAW_IDS, _param_values, native_supports
+from ._forces import _LAW_IDS, PARAMS, _param_values, native_supports
 from ._ledger import Ledger
 
 _FRAMES = {"full": 0, "paper": 1}
@@ -173,18 +177,64 @@ def _tangent_tree(floats, layout):
                               for m, shp in zip(mask, shapes)])
 
 
-def _native_tangent(model, s, t_model, t_s):
-    """Tangent of the block's output State (the BlockJvp kernel), for input tangents t_model, t_s."""
+def _jvp_kernel(model, dtype):
+    """``g((floats, others), tangents) -> (Block's 11 outputs, the 8 output tangents)``: one
+    BlockJvp call, members on a leading axis M of every primal input and output, K directions
+    after it in the tangents, (M, K, ...). A ``custom_vmap``: a vmap over tangents alone (jacfwd's
+    directions) becomes more directions of the same call, with the primal outputs left unbatched
+    (one primal pass for all directions); any other vmap becomes more members."""
+    attrs = _attrs(model)
+    target = _native.target("BlockJvp", dtype)
+
+    @custom_vmap
+    def g(prim, tans):
+        floats, others = prim
+        sd = jax.ShapeDtypeStruct
+        m = floats[0].shape[0]
+        res = tuple(sd(x.shape, x.dtype) for x in (*floats[:4], floats[8], others[1], floats[9],
+                                                 floats[10], others[2], floats[11], others[3]))
+        res += tuple(sd(tans[q].shape[:2] + floats[q].shape[1:], floats[q].dtype)
+                     for q in (0, 1, 2, 3, 8, 9, 10, 11))
+        assert all(t.shape[0] == m and t.shape[1] == tans[0].shape[1] for t in tans)
+        call = jax.ffi.ffi_call(target, res, vmap_method="broadcast_all")
+        out = call(*_block_args(floats, others), *tans, **attrs)
+        return tuple(out[:11]), tuple(out[11:])
+
+    @g.def_vmap
+    def _rule(size, in_batched, prim, tans):
+        p_b, t_b = in_batched
+        lead = lambda x, b: x if b else jnp.broadcast_to(x, (size,) + x.shape)
+        if not any(jax.tree.leaves(p_b)):  # directions: (B, M, K, ...) -> (M, B K, ...)
+            folded = tuple(jnp.moveaxis(lead(x, b), 0, 1) for x, b in zip(tans, t_b))
+            folded = tuple(x.reshape((x.shape[0], -1) + x.shape[3:]) for x in folded)
+            out, dout = g(prim, folded)
+            dout = tuple(jnp.moveaxis(x.reshape((x.shape[0], size, -1) + x.shape[2:]), 1, 0)
+                         for x in dout)
+            return (out, dout), ((False,) * len(out), (True,) * len(dout))
+        merge = lambda x, b: lead(x, b).reshape((-1,) + x.shape[2 if b else 1:])
+        prim2 = jax.tree.map(merge, prim, p_b)
+        out, dout = g(prim2, tuple(merge(x, b) for x, b in zip(tans, t_b)))
+        split = lambda x: x.reshape((size, -1) + x.shape[1:])
+        return (tuple(map(split, out)), tuple(map(split, dout))), \
+            ((True,) * len(out), (True,) * len(dout))
+
+    return g
+
+
+def _native_jvp(model, s, t_model, t_s):
+    """The block's output State and its tangent from one BlockJvp call (the primal as the dual
+    pass computes it), for input tangents t_model, t_s."""
     floats, others = _inputs(model, s)
     _, dfloats = jax.jvp(lambda m, st: _inputs(m, st)[0], (model, s), (t_model, t_s))
-    dtype = s.pos.dtype
-    call = jax.ffi.ffi_call(_native.target("BlockJvp", dtype), _float_shapes(model, s),
-                            vmap_method="broadcast_all")
-    dout = call(*_block_args(floats, others), *dfloats, **_attrs(model))
+    g = _jvp_kernel(model, s.pos.dtype)
+    out, dout = g(jax.tree.map(lambda x: x[None], (floats, others)), tuple(x[None, None] for x in dfloats))
+    pos, vel, angvel, fo, xi, touching, path, wall_xi, wall_touching, sc, cn = (x[0] for x in out)
+    fl = (pos, vel, angvel, fo, xi, path, wall_xi, sc)
+    state = _state(model, s, fl, (touching, wall_touching, cn))
     ints = (s.pairs.touching, s.wall_touching, jnp.zeros((2,), jnp.int32))
-    zeros = tuple(jnp.zeros_like(x) for x in dout)
-    _, t_state = jax.jvp(lambda fl: _state(model, s, fl, ints), (zeros,), (tuple(dout),))
-    return t_state
+    zeros = tuple(jnp.zeros_like(x) for x in fl)
+    _, t_state = jax.jvp(lambda f: _state(model, s, f, ints), (zeros,), (tuple(x[0, 0] for x in dout),))
+    return state, t_state
 
 
 @jax.custom_jvp
@@ -195,8 +245,8 @@ def native_block(model, s):
 
 @native_block.defjvp
 def _native_block_jvp(primals, tangents):
-    out = native_block(*primals)
     if primals[0].tangent == "native":
-        return out, _native_tangent(*primals, *tangents)
+        return _native_jvp(*primals, *tangents)
+    out = native_block(*primals)
     _, tan = jax.jvp(reference_block, primals, tangents)
     return out, tan

@@ -1,4 +1,5 @@
-"""Particle pair list: jax-md's cell-list neighbour list, rebuilt on a fixed cadence.
+"""Particle pair list: jax-md's cell-list neighbour list, rebuilt on a fixed cadence (the native
+rebuild skips a rebuild while the list is still complete, see :func:`rebuild_native`).
 
 The list is a half list (each pair once, ``i < j``, padding index N) of fixed capacity P from
 ``jax_md.partition.neighbor_list(format=OrderedSparse)``, kept sorted by the key ``i(N+1)+j``.
@@ -143,24 +144,38 @@ def rebuild(ps: PairState, shifted_pos, skin, weights=None) -> tuple[PairState, 
     return new, nbrs.did_buffer_overflow.astype(bool), violated
 
 
+#: The native rebuild keeps the list while no (weighted) particle has travelled more than this
+#: fraction of the skin since it was built (see :func:`rebuild_native`).
+KEEP_FRACTION = 0.125
+
+
 def rebuild_native(ps: PairState, pos, skin, cutoff, weights=None) -> tuple[PairState, Array, Array]:
     """:func:`rebuild` by the native cell list (CPU). Positions in any frame (only distances
-    count). The jax-md state ``nbrs`` is left as it is (it is only read by :func:`rebuild`)."""
+    count). The jax-md state ``nbrs`` is left as it is (it is only read by :func:`rebuild`).
+
+    Unlike :func:`rebuild` it is not forced: while no particle (of weight > 0) has travelled more
+    than ``KEEP_FRACTION * skin`` since the list was built, the list is kept as it is (it still
+    holds every pair that can touch during the next block unless a particle then covers more than
+    3/8 of the skin, which the skin check reports as always) and the paths keep accumulating. The
+    contacts are the same either way; a slow bed skips most rebuilds (the peer, LIGGGHTS, also
+    rebuilds on displacement). The skin check and its re-run are unchanged."""
     p = ps.key.shape[0]
     pos = jax.lax.stop_gradient(pos)
     sd = jax.ShapeDtypeStruct
     from . import _native
 
+    path = ps.path if weights is None else jnp.where(weights > 0, ps.path, 0.0)
+    keep = jnp.max(path, initial=0.0) <= KEEP_FRACTION * skin
     call = jax.ffi.ffi_call(_native.target("Rebuild", pos.dtype), (sd((2, p), jnp.int32), sd((p,), jnp.int32),
-                                   sd((p,), jnp.int32), sd((), bool)),
+                                   sd((p,), jnp.int32), sd((), bool), sd((), bool)),
                             vmap_method="broadcast_all")
-    idx, key, src, overflow = call(pos, ps.key.astype(jnp.int32),
-                                   jnp.asarray(cutoff, pos.dtype))
+    idx, key, src, overflow, rebuilt = call(pos, ps.key.astype(jnp.int32),
+                                            jnp.asarray(cutoff, pos.dtype), keep)
     found = src >= 0
     srcc = jnp.maximum(src, 0)
     xi = jnp.where(found[:, None], ps.xi[srcc], 0.0)
     touching = jnp.where(found, ps.touching[srcc], False)
     violated = skin_violated(ps, skin, weights)
     new = PairState(idx.astype(ps.idx.dtype), key.astype(ps.key.dtype), xi, touching, ps.nbrs,
-                    jnp.zeros_like(ps.path))
+                    jnp.where(rebuilt, jnp.zeros_like(ps.path), ps.path))
     return new, overflow, violated

@@ -74,7 +74,9 @@ def test_batched_gradient_matches_fd_and_reverse():
     fwd = B.evaluate_speeds(spec, RPMS, *X, grad="forward", vary=("restitution",), batch=sb, devices=1)
     rev = B.evaluate_speeds(spec, RPMS, *X, grad="reverse", vary=("restitution",), batch=sb, devices=1)
     np.testing.assert_allclose(rev.grad_per_cycle, fwd.grad_per_cycle, rtol=1e-9)
-    np.testing.assert_allclose(fwd.per_seed_J, _loop(sb, X), rtol=1e-12)
+    # forward mode's values come from the dual-number pass (the same steps, its sums in another
+    # order than the forward kernel's SIMD lanes): equal to rounding
+    np.testing.assert_allclose(fwd.per_seed_J, _loop(sb, X), rtol=1e-10)
     h = 1e-6
     fd = (_loop(sb, X[:2] + (X[2] + h,)) - _loop(sb, X[:2] + (X[2] - h,))).mean(axis=1) / (2 * h)
     scale = np.array([p.mesh_period / p.measured_time for p in sb.preps])

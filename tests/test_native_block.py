@@ -185,6 +185,44 @@ def test_native_rebuild_equals_jax_md(d, depth):
     assert bool(o_small)
 
 
+def test_native_rebuild_keeps_a_list_that_is_still_complete():
+    """While no particle has travelled more than KEEP_FRACTION of the skin, the native rebuild
+    keeps the list (same slots, histories, accumulating paths), and the kept list still holds
+    every pair a forced rebuild finds within the contact reach; past the fraction it rebuilds."""
+    from gearpd_jax import _pairs
+
+    cfg = gp.SimulationConfig(diameter_mm=2.0, hole_depth_mm=6.0, fill=0.6, excitation="sine")
+    model, pos, _ = gp.build(cfg)
+    ps = gp.allocate_pairs(model, pos)
+    rng = np.random.default_rng(1)
+    live = np.asarray(ps.idx[1] < model.n)
+    travel = _pairs.KEEP_FRACTION * model.skin
+    step = rng.normal(size=pos.shape)
+    step *= 0.99 * travel / np.linalg.norm(step, axis=1, keepdims=True)  # each moved < travel
+    ps = eqx.tree_at(lambda q: (q.xi, q.touching, q.path), ps,
+                     (jnp.asarray(rng.normal(size=ps.xi.shape) * live[:, None]),
+                      jnp.asarray((rng.uniform(size=ps.touching.shape) < 0.5) & live),
+                      jnp.full((model.n,), 0.99 * travel)))
+    moved = pos + jnp.asarray(step)
+    kept, over, viol = jax.jit(lambda q, x: _pairs.rebuild_native(q, x, model.skin, model.cutoff))(ps, moved)
+    for x, y in ((kept.key, ps.key), (kept.idx, ps.idx), (kept.xi, ps.xi),
+                 (kept.touching, ps.touching), (kept.path, ps.path)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert not bool(over) and not bool(viol)
+    forced, _, _ = _pairs.rebuild(ps, moved + model.origin_shift, model.skin)
+    i, j = np.asarray(forced.idx)
+    real = j < model.n
+    d = np.linalg.norm(np.asarray(moved)[i[real]] - np.asarray(moved)[j[real]], axis=1)
+    r = np.asarray(model.radius)
+    near = d < r[i[real]] + r[j[real]] + model.skin - 2 * travel
+    assert near.any() and set(np.asarray(forced.key)[real][near]) <= set(np.asarray(kept.key).tolist())
+    # one particle past the fraction: a real rebuild, paths reset
+    far = eqx.tree_at(lambda q: q.path, ps, ps.path.at[0].set(1.01 * travel))
+    new, _, _ = _pairs.rebuild_native(far, moved, model.skin, model.cutoff)
+    np.testing.assert_array_equal(np.asarray(new.key), np.asarray(forced.key))
+    assert float(jnp.max(new.path)) == 0.0
+
+
 def test_skin_check_ignores_zero_weight_slots():
     """A ghost slot (w = 0) may outrun the skin: it exerts nothing, so it trips nothing; a slot
     of any positive weight still does."""

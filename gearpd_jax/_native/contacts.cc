@@ -26,47 +26,82 @@ namespace ffi = xla::ffi;
 
 namespace {
 
-// Forward-mode dual numbers: the same templated step code run on Dual<T> gives the tangent of
-// every output (the JVP of the block), with branches taken on the primal values, as JAX's jvp of
-// the reference does (jnp.where / comparisons act on primals; the tangents follow the branch).
-template <typename T>
+// Forward-mode dual numbers: the same templated step code run on Dual<T, K> gives the tangents
+// of every output in K directions at once (the JVP of the block for K tangents, one primal pass),
+// with branches taken on the primal values, as JAX's jvp of the reference does (jnp.where /
+// comparisons act on primals; the tangents follow the branch).
+// A dual number is one SIMD vector: lane 0 the value, lane 1 + k the tangent in direction k,
+// padding lanes (up to a power of two) unused (each lane depends only on itself and lane 0, so
+// they never reach the others). One vector operation then updates the value and all K tangents.
+template <int K>
+constexpr int dual_lanes() { return K + 1 <= 2 ? 2 : (K + 1 <= 4 ? 4 : 8); }
+
+template <typename T, int K = 1>
 struct Dual {
-  T v, d;
+  static constexpr int N = dual_lanes<K>();
+  typedef T vec __attribute__((vector_size(N * sizeof(T))));
+  vec x;
   Dual() = default;
   template <typename U, typename = std::enable_if_t<std::is_arithmetic_v<U>>>
-  Dual(U x) : v(T(x)), d(T(0)) {}  // NOLINT: constants convert implicitly
-  Dual(T v_, T d_) : v(v_), d(d_) {}
-  friend Dual operator+(Dual a, Dual b) { return {a.v + b.v, a.d + b.d}; }
-  friend Dual operator-(Dual a, Dual b) { return {a.v - b.v, a.d - b.d}; }
-  friend Dual operator-(Dual a) { return {-a.v, -a.d}; }
-  friend Dual operator*(Dual a, Dual b) { return {a.v * b.v, a.d * b.v + a.v * b.d}; }
-  friend Dual operator/(Dual a, Dual b) {
-    T q = a.v / b.v;
-    return {q, (a.d - q * b.d) / b.v};
+  Dual(U c) : x(vec{}) {  // NOLINT: constants convert implicitly
+    x[0] = T(c);
   }
-  Dual& operator+=(Dual b) { v += b.v; d += b.d; return *this; }
-  Dual& operator-=(Dual b) { v -= b.v; d -= b.d; return *this; }
+  T val() const { return x[0]; }
+  T der(int k) const { return x[1 + k]; }
+  // a value with tangent g(k) in direction k
+  template <typename G>
+  static Dual make(T v, G g) {
+    Dual r(0);
+    r.x[0] = v;
+    for (int k = 0; k < K; ++k) r.x[1 + k] = g(k);
+    return r;
+  }
+  static Dual of(vec y) {
+    Dual r;
+    r.x = y;
+    return r;
+  }
+  static vec tangents(vec y) {  // lane 0 zeroed
+    y[0] = T(0);
+    return y;
+  }
+  static Dual with_value(vec y, T v) {
+    y[0] = v;
+    return of(y);
+  }
+  friend Dual operator+(Dual a, Dual b) { return of(a.x + b.x); }
+  friend Dual operator-(Dual a, Dual b) { return of(a.x - b.x); }
+  friend Dual operator-(Dual a) { return of(-a.x); }
+  friend Dual operator*(Dual a, Dual b) {  // lane 0: a b; lane k: a_k b + a b_k
+    return of(a.x * b.x[0] + a.x[0] * tangents(b.x));
+  }
+  friend Dual operator/(Dual a, Dual b) {  // lane 0: a / b; lane k: (a_k - (a / b) b_k) / b
+    const T q = a.x[0] / b.x[0];
+    return of((a.x - q * tangents(b.x)) / b.x[0]);
+  }
+  Dual& operator+=(Dual b) { x += b.x; return *this; }
+  Dual& operator-=(Dual b) { x -= b.x; return *this; }
   Dual& operator*=(Dual b) { *this = *this * b; return *this; }
-  friend bool operator<(Dual a, Dual b) { return a.v < b.v; }
-  friend bool operator>(Dual a, Dual b) { return a.v > b.v; }
-  friend bool operator<=(Dual a, Dual b) { return a.v <= b.v; }
-  friend bool operator>=(Dual a, Dual b) { return a.v >= b.v; }
-  friend bool operator==(Dual a, Dual b) { return a.v == b.v; }
-  friend bool operator!=(Dual a, Dual b) { return a.v != b.v; }
+  friend bool operator<(Dual a, Dual b) { return a.x[0] < b.x[0]; }
+  friend bool operator>(Dual a, Dual b) { return a.x[0] > b.x[0]; }
+  friend bool operator<=(Dual a, Dual b) { return a.x[0] <= b.x[0]; }
+  friend bool operator>=(Dual a, Dual b) { return a.x[0] >= b.x[0]; }
+  friend bool operator==(Dual a, Dual b) { return a.x[0] == b.x[0]; }
+  friend bool operator!=(Dual a, Dual b) { return a.x[0] != b.x[0]; }
   friend Dual sqrt(Dual a) {
-    T s = std::sqrt(a.v);
-    return {s, a.d / (T(2) * s)};
+    const T s = std::sqrt(a.x[0]);
+    return with_value(a.x / (T(2) * s), s);
   }
   friend Dual exp(Dual a) {
-    T e = std::exp(a.v);
-    return {e, e * a.d};
+    const T e = std::exp(a.x[0]);
+    return with_value(e * a.x, e);
   }
-  friend Dual log1p(Dual a) { return {std::log1p(a.v), a.d / (T(1) + a.v)}; }
+  friend Dual log1p(Dual a) { return with_value(a.x / (T(1) + a.x[0]), std::log1p(a.x[0])); }
   friend Dual fabs(Dual a) {  // jnp.abs: sign(x) t, 0 at 0
-    return a.v < 0 ? -a : (a.v > 0 ? a : Dual(T(0), T(0)));
+    return a.x[0] < 0 ? -a : (a.x[0] > 0 ? a : Dual(0));
   }
-  friend Dual sin(Dual a) { return {std::sin(a.v), std::cos(a.v) * a.d}; }
-  friend Dual cos(Dual a) { return {std::cos(a.v), -std::sin(a.v) * a.d}; }
+  friend Dual sin(Dual a) { return with_value(std::cos(a.x[0]) * a.x, std::sin(a.x[0])); }
+  friend Dual cos(Dual a) { return with_value(-std::sin(a.x[0]) * a.x, std::cos(a.x[0])); }
 };
 using std::cos;
 using std::exp;
@@ -74,6 +109,12 @@ using std::fabs;
 using std::log1p;
 using std::sin;
 using std::sqrt;
+
+// The primal value of a number (the branches of the dual numbers' loops are tests on it).
+template <typename T>
+inline T value_of(T x) { return x; }
+template <typename T, int K>
+inline T value_of(const Dual<T, K>& x) { return x.val(); }
 
 constexpr double kSqrt56 = 0.9128709291752768;  // sqrt(5/6)
 
@@ -156,12 +197,17 @@ struct Out {
 // that the lane loop below is free of control flow (the compiler then runs it in SIMD lanes):
 // LAW 0 Hertz-Mindlin / 1 linear, SHARP_OV overlap smoothing off, SHARP_FR Coulomb smoothing
 // off, ROLL rolling resistance on (mu_roll != 0: with mu_roll = 0 the reference's torque is 0).
-template <int LAW, bool SHARP_OV, bool SHARP_FR, bool ROLL, typename T>
+// DYN: the switches are read from L at run time instead (one instantiation, for the dual
+// numbers' scalar loops, where branches cost little beside the arithmetic).
+template <int LAW, bool SHARP_OV, bool SHARP_FR, bool ROLL, bool DYN = false, typename T>
 __attribute__((always_inline)) inline Out<T> contact_k(const Law<T>& L, const Props<T>& p, T delta,
                                                        V3<T> n, V3<T> v_rel, V3<T> w_rel, V3<T> xi) {
+  const int law = DYN ? L.law : LAW;
+  const bool sharp_ov = DYN ? L.eps_ov == 0 : SHARP_OV, sharp_fr = DYN ? L.eps_fr == 0 : SHARP_FR;
+  const bool roll = DYN ? (L.rolling && L.mu_roll != 0) : ROLL;
   Out<T> o;
   T d;
-  if constexpr (SHARP_OV) {
+  if (sharp_ov) {
     d = delta > 0 ? delta : T(0);
   } else {
     d = smooth_relu(delta, L.eps_ov);
@@ -169,7 +215,7 @@ __attribute__((always_inline)) inline Out<T> contact_k(const Law<T>& L, const Pr
   o.active = delta > L.cut;
   o.touching = delta > 0;
   T f_el, gamma_n, k_t, gamma_t, u_n;
-  if constexpr (LAW == 0) {
+  if (law == 0) {
     T rd = p.r_eff * d;
     T sqrt_rd = rd > 0 ? sqrt(rd) : T(0);
     T s_n = T(2) * p.e_star * sqrt_rd;
@@ -203,7 +249,7 @@ __attribute__((always_inline)) inline Out<T> contact_k(const Law<T>& L, const Pr
   T limit = L.mu * std::max(fn, T(0));
   T x = safe_div(ftm, limit);
   T sat;
-  if constexpr (SHARP_FR) {
+  if (sharp_fr) {
     sat = std::min(x, T(1));
   } else {
     sat = smooth_sat_nz(x, L.eps_fr, L.m0);
@@ -217,12 +263,12 @@ __attribute__((always_inline)) inline Out<T> contact_k(const Law<T>& L, const Pr
   T u_t = T(0.5) * k_t * dot(o.xi, o.xi);
 
   V3<T> tq{0, 0, 0};
-  if constexpr (ROLL) {
+  if (roll) {
     T w_norm = norm(w_rel);
     T cap = L.mu_roll * p.r_eff * std::max(fn, T(0));
     T xr = safe_div(p.i_eff * w_norm / L.dt, cap);
     T satr;
-    if constexpr (SHARP_FR) {
+    if (sharp_fr) {
       satr = std::min(xr, T(1));
     } else {
       satr = smooth_sat_nz(xr, L.eps_fr, L.m0);
@@ -264,15 +310,11 @@ inline void with_law(const Law<T>& L, Fn&& f) {
 #undef GEARPD_LAW
 }
 
-// One contact with the law's switches read at run time (the scalar loops).
+// One contact with the law's switches read at run time (the scalar loops of the dual numbers).
 template <typename T>
 __attribute__((always_inline)) inline Out<T> contact(const Law<T>& L, const Props<T>& p, T delta,
                                                      V3<T> n, V3<T> v_rel, V3<T> w_rel, V3<T> xi) {
-  Out<T> o;
-  with_law(L, [&]<int LAW, bool SOV, bool SFR, bool ROLL>() {
-    o = contact_k<LAW, SOV, SFR, ROLL>(L, p, delta, n, v_rel, w_rel, xi);
-  });
-  return o;
+  return contact_k<0, false, false, false, true>(L, p, delta, n, v_rel, w_rel, xi);
 }
 
 // Parameter vector layout (must match gearpd_jax._native.PARAMS).
@@ -309,54 +351,16 @@ inline PairGeo<T> pair_geometry(int64_t n, int64_t i, int64_t j, const T* pos, c
   return g;
 }
 
-// The contacts of the pair list, one at a time (any T, the dual numbers of the tangent included).
+struct SlotCache;
+
+// The contacts of the pair list, one at a time (the dual numbers of the tangent). pair_geometry's
+// far-pair test runs first on the primal values (the same test, so the same decision), and a
+// slot that was inactive at the last step is not stored again (see SlotCache).
 template <typename T>
 void pair_contacts_scalar(int64_t n, int64_t np, const T* pos, const T* vel, const T* w,
                           const T* r, const T* m, const T* in, const T* occ, const int32_t* ii,
                           const int32_t* jj, T* xi, bool* touch, const T* par, const Law<T>& L,
-                          T* F, int64_t stride, Sums<T>& s) {
-  for (int64_t k = 0; k < np; ++k) {
-    const int64_t i = ii[k], j = jj[k];
-    const PairGeo<T> g = pair_geometry(n, i, j, pos, r, L);
-    if (!g.active) {
-      store(xi + 3 * k, V3<T>{0, 0, 0});
-      touch[k] = false;
-      continue;
-    }
-    const T ri = r[i], rj = r[j], delta = g.delta;
-    V3<T> nrm = safe_div(T(1), g.dist) * g.dvec;
-    T half = T(0.5) * std::max(delta, T(0));
-    T li = ri - half, lj = rj - half;
-    V3<T> wi = load(w + 3 * i), wj = load(w + 3 * j);
-    V3<T> v_rel = load(vel + 3 * i) - load(vel + 3 * j) + cross(wi, (-li) * nrm) -
-                  cross(wj, lj * nrm);
-    T mi = m[i], mj = m[j], Ii = in[i], Ij = in[j];
-    Props<T> p{ri * rj / (ri + rj), mi * mj / (mi + mj), Ii * Ij / (Ii + Ij),
-               par[kEpp], par[kGpp], par[kKtpp]};
-    Out<T> o = contact(L, p, delta, nrm, v_rel, wi - wj, load(xi + 3 * k));
-    store(xi + 3 * k, o.xi);
-    const bool was = touch[k];
-    touch[k] = o.touching;
-    V3<T> nxf = cross(nrm, o.f_t);
-    T wi_occ = occ[i], wj_occ = occ[j], wij = wi_occ * wj_occ;
-    T* Fi = F + stride * i;
-    T* Fj = F + stride * j;
-    add(Fi + 0, wj_occ * o.f_el);
-    add(Fi + 3, wj_occ * o.f_nd);
-    add(Fi + 6, wj_occ * o.f_t);
-    add(Fi + 9, (-li * wj_occ) * nxf);
-    add(Fi + 12, wj_occ * o.tq_roll);
-    add(Fj + 0, (-wi_occ) * o.f_el);
-    add(Fj + 3, (-wi_occ) * o.f_nd);
-    add(Fj + 6, (-wi_occ) * o.f_t);
-    add(Fj + 9, (-lj * wi_occ) * nxf);
-    add(Fj + 12, (-wi_occ) * o.tq_roll);
-    if (o.touching && !was && wij > 0) ++s.new_pp;
-    s.u_n += wij * o.u_n;
-    s.u_t += wij * o.u_t;
-    if (wij > 0) s.max_ov = std::max(s.max_ov, o.ratio);
-  }
-}
+                          T* F, int64_t stride, Sums<T>& s, SlotCache& c);
 
 // What a block's steps remember about its pair and wall slots between steps (one member, one
 // pair list). `live`: the slots of real pairs (padding, j = n, is zeroed at the first step and
@@ -391,6 +395,68 @@ inline int64_t keep_active(int cnt, const T* margin, T cut, Slot slot, int32_t* 
     hist[k] = a;
   }
   return na;
+}
+
+template <typename T>
+void pair_contacts_scalar(int64_t n, int64_t np, const T* pos, const T* vel, const T* w,
+                          const T* r, const T* m, const T* in, const T* occ, const int32_t* ii,
+                          const int32_t* jj, T* xi, bool* touch, const T* par, const Law<T>& L,
+                          T* F, int64_t stride, Sums<T>& s, SlotCache& c) {
+  if (!c.primed) c.phist.assign(np, 1);
+  uint8_t* const hist = c.phist.data();
+  const auto cut = value_of(L.cut);
+  for (int64_t k = 0; k < np; ++k) {
+    const int64_t i = ii[k], j = jj[k];
+    PairGeo<T> g{{0, 0, 0}, 0, 0, false};
+    if (j < n && i >= 0 && i < n) {
+      const auto dx = value_of(pos[3 * i]) - value_of(pos[3 * j]),
+                 dy = value_of(pos[3 * i + 1]) - value_of(pos[3 * j + 1]),
+                 dz = value_of(pos[3 * i + 2]) - value_of(pos[3 * j + 2]);
+      const auto reach = value_of(r[i]) + value_of(r[j]) - cut, d2 = dx * dx + dy * dy + dz * dz;
+      if (!(reach > 0 && d2 > decltype(d2)(1.0001) * reach * reach)) g = pair_geometry(n, i, j, pos, r, L);
+    }
+    if (!g.active) {
+      if (hist[k]) {
+        store(xi + 3 * k, V3<T>{0, 0, 0});
+        touch[k] = false;
+        hist[k] = 0;
+      }
+      continue;
+    }
+    hist[k] = 1;
+    const T ri = r[i], rj = r[j], delta = g.delta;
+    V3<T> nrm = safe_div(T(1), g.dist) * g.dvec;
+    T half = T(0.5) * std::max(delta, T(0));
+    T li = ri - half, lj = rj - half;
+    V3<T> wi = load(w + 3 * i), wj = load(w + 3 * j);
+    V3<T> v_rel = load(vel + 3 * i) - load(vel + 3 * j) + cross(wi, (-li) * nrm) -
+                  cross(wj, lj * nrm);
+    T mi = m[i], mj = m[j], Ii = in[i], Ij = in[j];
+    Props<T> p{ri * rj / (ri + rj), mi * mj / (mi + mj), Ii * Ij / (Ii + Ij),
+               par[kEpp], par[kGpp], par[kKtpp]};
+    Out<T> o = contact(L, p, delta, nrm, v_rel, wi - wj, load(xi + 3 * k));
+    store(xi + 3 * k, o.xi);
+    const bool was = touch[k];
+    touch[k] = o.touching;
+    V3<T> nxf = cross(nrm, o.f_t);
+    T wi_occ = occ[i], wj_occ = occ[j], wij = wi_occ * wj_occ;
+    T* Fi = F + stride * i;
+    T* Fj = F + stride * j;
+    add(Fi + 0, wj_occ * o.f_el);
+    add(Fi + 3, wj_occ * o.f_nd);
+    add(Fi + 6, wj_occ * o.f_t);
+    add(Fi + 9, (-li * wj_occ) * nxf);
+    add(Fi + 12, wj_occ * o.tq_roll);
+    add(Fj + 0, (-wi_occ) * o.f_el);
+    add(Fj + 3, (-wi_occ) * o.f_nd);
+    add(Fj + 6, (-wi_occ) * o.f_t);
+    add(Fj + 9, (-lj * wi_occ) * nxf);
+    add(Fj + 12, (-wi_occ) * o.tq_roll);
+    if (o.touching && !was && wij > 0) ++s.new_pp;
+    s.u_n += wij * o.u_n;
+    s.u_t += wij * o.u_t;
+    if (wij > 0) s.max_ov = std::max(s.max_ov, o.ratio);
+  }
 }
 
 // The same contacts for plain float types, kLanes at a time: a first pass keeps the active pairs
@@ -670,7 +736,7 @@ Sums<T> eval_contacts(int64_t n, int64_t np, const T* pos, const T* vel, const T
                                                par, L, F, stride, s, c);
     });
   } else {
-    pair_contacts_scalar(n, np, pos, vel, w, r, m, in, occ, ii, jj, xi, touch, par, L, F, stride, s);
+    pair_contacts_scalar(n, np, pos, vel, w, r, m, in, occ, ii, jj, xi, touch, par, L, F, stride, s, c);
   }
 
   // -- walls: mantle, bottom plate, top plate; R* = R_i, m* = m_i --
@@ -685,7 +751,23 @@ Sums<T> eval_contacts(int64_t n, int64_t np, const T* pos, const T* vel, const T
     return s;
   }
   const T cav_r = par[kCavR], half_depth = T(0.5) * par[kCavDepth];
+  const auto cut_v = value_of(L.cut), cav_v = value_of(cav_r), hd_v = value_of(half_depth);
   for (int64_t i = 0; i < n; ++i) {
+    {  // the walls' tests on the primal values first, with a margin (they decide what is skipped)
+      const auto xv = value_of(pos[3 * i]), yv = value_of(pos[3 * i + 1]), zv = value_of(pos[3 * i + 2]);
+      const auto rv = value_of(r[i]), rho2 = xv * xv + yv * yv, margin = decltype(rv)(1e-6) * rv;
+      const auto rho = rho2 > 0 ? std::sqrt(rho2) : decltype(rho2)(0);
+      if (rv + rho - cav_v + margin <= cut_v && rv - (zv + hd_v) + margin <= cut_v &&
+          rv - (hd_v - zv) + margin <= cut_v) {  // none active
+        for (int k = 0; k < 3; ++k)
+          if (!c.primed || c.whist[3 * i + k]) {
+            store(wxi + 9 * i + 3 * k, V3<T>{0, 0, 0});
+            wtouch[3 * i + k] = false;
+            c.whist[3 * i + k] = 0;
+          }
+        continue;
+      }
+    }
     V3<T> x = load(pos + 3 * i), v = load(vel + 3 * i), wi = load(w + 3 * i);
     T ri = r[i];
     V3<T> rho_vec{x.x, x.y, 0};
@@ -791,7 +873,7 @@ enum { sT, sZ, sZdot, sZddot, sUn, sUt, sDn, sDt, sDr, sWbody, sA2, sMaxOv, kNSc
 
 // K velocity-Verlet steps with the energy ledger of one member: gearpd_jax._integrate.step, K
 // times. Forces (n, 21) per particle: [f_el, f_nd, f_t, tq_t, tq_roll, f_body, tq_body]. Every
-// array is updated in place. S = T for the block, Dual<T> for its tangent (BlockJvp).
+// array is updated in place. S = T for the block, Dual<T, K> for its tangents (BlockJvp).
 template <typename S>
 void block_steps(int64_t n, int64_t np, int64_t nk, S* pos, S* vel, S* w, S* F_out, S* xi,
                  bool* touch, S* path, S* wxi, bool* wtouch, S* sc, int32_t* cnt, const S* r,
@@ -805,7 +887,8 @@ void block_steps(int64_t n, int64_t np, int64_t nk, S* pos, S* vel, S* w, S* F_o
   constexpr int64_t kRow = 24;
   std::vector<S> fbuf(2 * n * kRow + 64);
   S* F0 = fbuf.data();
-  while (reinterpret_cast<uintptr_t>(F0) % 64) ++F0;
+  if constexpr (std::is_floating_point_v<S>)  // (a dual number's size need not divide 64)
+    while (reinterpret_cast<uintptr_t>(F0) % 64) ++F0;
   S* F1 = F0 + n * kRow;
   for (int64_t i = 0; i < n; ++i) std::copy_n(F_out + 21 * i, 21, F0 + kRow * i);
   const S dt = par[kDt], half_dt = S(0.5) * par[kDt];
@@ -994,19 +1077,66 @@ ffi::Error Block(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> a
   return ffi::Error::Success();
 }
 
-// The tangent of Block (forward mode): the same steps on dual numbers. Arguments: Block's 18,
-// then the tangents of its 14 floating inputs in order (pos, vel, angvel, forces, r, m, inertia,
-// occ, xi, path, wxi, scal, par, kin); results: the tangents of Block's 8 floating outputs
-// (pos, vel, angvel, forces, xi, path, wxi, scal). Linear in the tangents, so the Python side can
-// transpose it with the reference's VJP.
+// The tangent of Block (forward mode), primal and K tangent directions in one pass of the same
+// steps on Dual<T, K> numbers. Arguments: Block's 18 (members on leading axes, M in all), then the
+// tangents of its 14 floating inputs in order (pos, vel, angvel, forces, r, m, inertia, occ, xi,
+// path, wxi, scal, par, kin), each (M, K, ...): K directions per member. Results: Block's 11
+// (the primal block, as the dual pass computes it) and the tangents of its 8 floating outputs
+// (pos, vel, angvel, forces, xi, path, wxi, scal), each (M, K, ...). Directions are run kMaxDir
+// at a time (the primal is recomputed per group; its outputs are written by the first group).
+constexpr int kMaxDir = 4;
+
 template <typename T>
-void zip_into(std::vector<Dual<T>>& out, const T* v, const T* d, int64_t count) {
-  out.resize(count);
-  for (int64_t q = 0; q < count; ++q) out[q] = Dual<T>(v[q], d[q]);
-}
-template <typename T>
-void tangent_of(const std::vector<Dual<T>>& a, T* d) {
-  for (size_t q = 0; q < a.size(); ++q) d[q] = a[q].d;
+struct JvpIo {  // one member's buffers; tan[q] / dout[q] point at direction k0 of member b
+  int64_t n, np, nk;
+  const T* prim[14];
+  const T* tan[14];
+  int64_t tstride[14];  // elements between consecutive directions of a tangent
+  T* pout[8];           // primal floating outputs (null: not written by this group)
+  T* dout[8];
+  int64_t dstride[8];
+  const bool *touch_in, *wtouch_in;
+  const int32_t *cnt_in, *idx;
+  bool *touch_out, *wtouch_out;
+  int32_t* cnt_out;
+};
+
+template <typename T, int K>
+void jvp_member(const JvpIo<T>& io, int32_t law, int32_t rolling, double eps_ov, double eps_fr,
+                int32_t frame, int32_t carrier, int32_t weighted) {
+  using D = Dual<T, K>;
+  const int64_t n = io.n, np = io.np, nk = io.nk;
+  const int64_t per[14] = {n * 3, n * 3, n * 3, n * 21, n, n, n, n, np * 3, n, n * 9, kNScal,
+                           kNBlockPar, nk * 6};
+  std::vector<D> a[14];
+  for (int q = 0; q < 14; ++q) {
+    a[q].resize(per[q]);
+    for (int64_t e = 0; e < per[q]; ++e)
+      a[q][e] = D::make(io.prim[q][e], [&](int k) { return io.tan[q][k * io.tstride[q] + e]; });
+  }
+  std::vector<char> touch(np), wtouch(n * 3);
+  std::copy_n(io.touch_in, np, reinterpret_cast<bool*>(touch.data()));
+  std::copy_n(io.wtouch_in, n * 3, reinterpret_cast<bool*>(wtouch.data()));
+  int32_t cnt[2] = {io.cnt_in[0], io.cnt_in[1]};
+  block_steps<D>(n, np, nk, a[0].data(), a[1].data(), a[2].data(), a[3].data(), a[8].data(),
+                 reinterpret_cast<bool*>(touch.data()), a[9].data(), a[10].data(),
+                 reinterpret_cast<bool*>(wtouch.data()), a[11].data(), cnt, a[4].data(),
+                 a[5].data(), a[6].data(), a[7].data(), io.idx, a[12].data(), a[13].data(), law,
+                 rolling, eps_ov, eps_fr, frame, carrier, weighted);
+  const int outs[8] = {0, 1, 2, 3, 8, 9, 10, 11};  // Block's floating outputs among the inputs
+  for (int o = 0; o < 8; ++o) {
+    const std::vector<D>& x = a[outs[o]];
+    if (io.pout[o])
+      for (size_t e = 0; e < x.size(); ++e) io.pout[o][e] = x[e].val();
+    for (int k = 0; k < K; ++k)
+      for (size_t e = 0; e < x.size(); ++e) io.dout[o][k * io.dstride[o] + e] = x[e].der(k);
+  }
+  if (io.touch_out) {
+    std::copy_n(reinterpret_cast<bool*>(touch.data()), np, io.touch_out);
+    std::copy_n(reinterpret_cast<bool*>(wtouch.data()), n * 3, io.wtouch_out);
+    io.cnt_out[0] = cnt[0];
+    io.cnt_out[1] = cnt[1];
+  }
 }
 
 template <ffi::DataType DT>
@@ -1016,14 +1146,19 @@ ffi::Error BlockJvp(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT
                     ffi::Buffer<DT> xi_b, ffi::Buffer<ffi::PRED> touch_b, ffi::Buffer<DT> path_b,
                     ffi::Buffer<DT> wxi_b, ffi::Buffer<ffi::PRED> wtouch_b, ffi::Buffer<DT> scal_b,
                     ffi::Buffer<ffi::S32> cnt_b, ffi::Buffer<DT> par_b, ffi::Buffer<DT> kin_b,
-                    ffi::RemainingArgs tangents, ffi::ResultBuffer<DT> dpos_r,
-                    ffi::ResultBuffer<DT> dvel_r, ffi::ResultBuffer<DT> dangvel_r,
-                    ffi::ResultBuffer<DT> dforces_r, ffi::ResultBuffer<DT> dxi_r,
-                    ffi::ResultBuffer<DT> dpath_r, ffi::ResultBuffer<DT> dwxi_r,
-                    ffi::ResultBuffer<DT> dscal_r, int32_t law, int32_t rolling, double eps_ov,
-                    double eps_fr, int32_t frame, int32_t carrier, int32_t weighted) {
+                    ffi::RemainingArgs tangents, ffi::ResultBuffer<DT> pos_r,
+                    ffi::ResultBuffer<DT> vel_r, ffi::ResultBuffer<DT> angvel_r,
+                    ffi::ResultBuffer<DT> forces_r, ffi::ResultBuffer<DT> xi_r,
+                    ffi::ResultBuffer<ffi::PRED> touch_r, ffi::ResultBuffer<DT> path_r,
+                    ffi::ResultBuffer<DT> wxi_r, ffi::ResultBuffer<ffi::PRED> wtouch_r,
+                    ffi::ResultBuffer<DT> scal_r, ffi::ResultBuffer<ffi::S32> cnt_r,
+                    ffi::ResultBuffer<DT> dpos_r, ffi::ResultBuffer<DT> dvel_r,
+                    ffi::ResultBuffer<DT> dangvel_r, ffi::ResultBuffer<DT> dforces_r,
+                    ffi::ResultBuffer<DT> dxi_r, ffi::ResultBuffer<DT> dpath_r,
+                    ffi::ResultBuffer<DT> dwxi_r, ffi::ResultBuffer<DT> dscal_r, int32_t law,
+                    int32_t rolling, double eps_ov, double eps_fr, int32_t frame, int32_t carrier,
+                    int32_t weighted) {
   using T = ffi::NativeType<DT>;
-  using D = Dual<T>;
   auto rdims = r_b.dimensions();
   auto xdims = xi_b.dimensions();
   auto kdims = kin_b.dimensions();
@@ -1042,41 +1177,54 @@ ffi::Error BlockJvp(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT
     return ffi::Error::InvalidArgument("gearpd block jvp: inconsistent shapes");
   const ffi::Buffer<DT>* primal[14] = {&pos_b, &vel_b, &angvel_b, &forces_b, &r_b,    &m_b,   &inertia_b,
                                        &occ_b, &xi_b,  &path_b,   &wxi_b,    &scal_b, &par_b, &kin_b};
-  const T* tan[14];
   if (tangents.size() != 14) return ffi::Error::InvalidArgument("gearpd block jvp: expected 14 tangents");
+  const T* tan[14];
+  int64_t ndir = -1;
   for (int q = 0; q < 14; ++q) {
     auto t = tangents.get<ffi::Buffer<DT>>(q);
     if (!t.has_value()) return t.error();
-    if (t->element_count() != primal[q]->element_count())
-      return ffi::Error::InvalidArgument("gearpd block jvp: a tangent's shape differs from its primal's");
+    const int64_t pc = primal[q]->element_count();
+    if (pc == 0 || t->element_count() % pc != 0)
+      return ffi::Error::InvalidArgument("gearpd block jvp: a tangent's size is not K times its primal's");
+    const int64_t kq = t->element_count() / pc;
+    if (ndir >= 0 && kq != ndir)
+      return ffi::Error::InvalidArgument("gearpd block jvp: the tangents have different direction counts");
+    ndir = kq;
     tan[q] = t->typed_data();
   }
-  std::vector<D> pos, vel, w, F0, xi, path, wxi, sc, r, m, in, occ, par, kin;
-  std::vector<char> touch(np), wtouch(n * 3);
-  std::vector<int32_t> cnt(2);
+  ffi::Result<ffi::Buffer<DT>>* pres[8] = {&pos_r, &vel_r, &angvel_r, &forces_r, &xi_r, &path_r, &wxi_r, &scal_r};
+  ffi::Result<ffi::Buffer<DT>>* dres[8] = {&dpos_r, &dvel_r, &dangvel_r, &dforces_r, &dxi_r, &dpath_r, &dwxi_r, &dscal_r};
+  const int outs[8] = {0, 1, 2, 3, 8, 9, 10, 11};
   for (int64_t b = 0; b < nb; ++b) {
-    auto z = [&](std::vector<D>& out, int q, int64_t per) {
-      zip_into(out, primal[q]->typed_data() + b * per, tan[q] + b * per, per);
-    };
-    z(pos, 0, n * 3); z(vel, 1, n * 3); z(w, 2, n * 3); z(F0, 3, n * 21); z(r, 4, n); z(m, 5, n);
-    z(in, 6, n); z(occ, 7, n); z(xi, 8, np * 3); z(path, 9, n); z(wxi, 10, n * 9);
-    z(sc, 11, kNScal); z(par, 12, kNBlockPar); z(kin, 13, nk * 6);
-    std::copy_n(touch_b.typed_data() + b * np, np, reinterpret_cast<bool*>(touch.data()));
-    std::copy_n(wtouch_b.typed_data() + b * n * 3, n * 3, reinterpret_cast<bool*>(wtouch.data()));
-    std::copy_n(cnt_b.typed_data() + b * 2, 2, cnt.data());
-    block_steps<D>(n, np, nk, pos.data(), vel.data(), w.data(), F0.data(),
-                   xi.data(), reinterpret_cast<bool*>(touch.data()), path.data(), wxi.data(),
-                   reinterpret_cast<bool*>(wtouch.data()), sc.data(), cnt.data(), r.data(),
-                   m.data(), in.data(), occ.data(), idx_b.typed_data() + b * 2 * np, par.data(),
-                   kin.data(), law, rolling, eps_ov, eps_fr, frame, carrier, weighted);
-    tangent_of(pos, dpos_r->typed_data() + b * n * 3);
-    tangent_of(vel, dvel_r->typed_data() + b * n * 3);
-    tangent_of(w, dangvel_r->typed_data() + b * n * 3);
-    tangent_of(F0, dforces_r->typed_data() + b * n * 21);
-    tangent_of(xi, dxi_r->typed_data() + b * np * 3);
-    tangent_of(path, dpath_r->typed_data() + b * n);
-    tangent_of(wxi, dwxi_r->typed_data() + b * n * 9);
-    tangent_of(sc, dscal_r->typed_data() + b * kNScal);
+    for (int64_t k0 = 0; k0 < ndir; k0 += kMaxDir) {
+      JvpIo<T> io;
+      io.n = n, io.np = np, io.nk = nk;
+      for (int q = 0; q < 14; ++q) {
+        const int64_t pq = primal[q]->element_count() / nb;  // one member's elements
+        io.prim[q] = primal[q]->typed_data() + b * pq;
+        io.tan[q] = tan[q] + (b * ndir + k0) * pq;
+        io.tstride[q] = pq;
+      }
+      for (int o = 0; o < 8; ++o) {
+        const int64_t pq = primal[outs[o]]->element_count() / nb;
+        io.pout[o] = k0 == 0 ? (*pres[o])->typed_data() + b * pq : nullptr;
+        io.dout[o] = (*dres[o])->typed_data() + (b * ndir + k0) * pq;
+        io.dstride[o] = pq;
+      }
+      io.touch_in = touch_b.typed_data() + b * np;
+      io.wtouch_in = wtouch_b.typed_data() + b * n * 3;
+      io.cnt_in = cnt_b.typed_data() + b * 2;
+      io.idx = idx_b.typed_data() + b * 2 * np;
+      io.touch_out = k0 == 0 ? touch_r->typed_data() + b * np : nullptr;
+      io.wtouch_out = k0 == 0 ? wtouch_r->typed_data() + b * n * 3 : nullptr;
+      io.cnt_out = k0 == 0 ? cnt_r->typed_data() + b * 2 : nullptr;
+      const int64_t kc = std::min<int64_t>(kMaxDir, ndir - k0);
+      auto run = [&]<int K>() { jvp_member<T, K>(io, law, rolling, eps_ov, eps_fr, frame, carrier, weighted); };
+      if (kc == 1) run.template operator()<1>();
+      else if (kc == 2) run.template operator()<2>();
+      else if (kc == 3) run.template operator()<3>();
+      else run.template operator()<4>();
+    }
   }
   return ffi::Error::Success();
 }
@@ -1085,10 +1233,14 @@ ffi::Error BlockJvp(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT
 // padded with (n, n) and key n (n + 1) + n; src[k] is the slot of the same pair in the old
 // (sorted) list, or -1. Cell list over the positions' bounding box, cells >= cutoff.
 // gearpd_jax._pairs.rebuild (jax-md's cell list + sort + history lookup) is the reference.
+// keep[b]: the old list is still complete (no particle travelled far since it was built; the
+// caller decides, see _pairs.rebuild_native): it is returned as it is (src the identity) and
+// rebuilt[b] is false.
 template <ffi::DataType DT>
 ffi::Error Rebuild(ffi::Buffer<DT> pos_b, ffi::Buffer<ffi::S32> oldkey_b, ffi::Buffer<DT> cut_b,
-                   ffi::ResultBuffer<ffi::S32> idx_r, ffi::ResultBuffer<ffi::S32> key_r,
-                   ffi::ResultBuffer<ffi::S32> src_r, ffi::ResultBuffer<ffi::PRED> over_r) {
+                   ffi::Buffer<ffi::PRED> keep_b, ffi::ResultBuffer<ffi::S32> idx_r,
+                   ffi::ResultBuffer<ffi::S32> key_r, ffi::ResultBuffer<ffi::S32> src_r,
+                   ffi::ResultBuffer<ffi::PRED> over_r, ffi::ResultBuffer<ffi::PRED> rebuilt_r) {
   using T = ffi::NativeType<DT>;
   auto pdims = pos_b.dimensions();
   auto kdims = oldkey_b.dimensions();
@@ -1097,7 +1249,8 @@ ffi::Error Rebuild(ffi::Buffer<DT> pos_b, ffi::Buffer<ffi::S32> oldkey_b, ffi::B
   const int64_t np = kdims.back();
   if (n == 0) return ffi::Error::Success();
   const int64_t nb = pos_b.element_count() / (3 * n);
-  if (oldkey_b.element_count() != nb * np || cut_b.element_count() != nb)
+  if (oldkey_b.element_count() != nb * np || cut_b.element_count() != nb ||
+      keep_b.element_count() != nb)
     return ffi::Error::InvalidArgument("gearpd rebuild: inconsistent shapes");
   const int64_t pad = n * (n + 1) + n;
   std::vector<int32_t> head, next(n), cand;
@@ -1110,6 +1263,19 @@ ffi::Error Rebuild(ffi::Buffer<DT> pos_b, ffi::Buffer<ffi::S32> oldkey_b, ffi::B
     int32_t* jj = ii + np;
     int32_t* key = key_r->typed_data() + b * np;
     int32_t* src = src_r->typed_data() + b * np;
+    rebuilt_r->typed_data()[b] = !keep_b.typed_data()[b];
+    if (keep_b.typed_data()[b]) {
+      for (int64_t k = 0; k < np; ++k) {
+        const int64_t kk = oldkey[k];
+        const bool pair = kk < pad;
+        ii[k] = static_cast<int32_t>(pair ? kk / (n + 1) : n);
+        jj[k] = static_cast<int32_t>(pair ? kk % (n + 1) : n);
+        key[k] = static_cast<int32_t>(pair ? kk : pad);
+        src[k] = pair ? static_cast<int32_t>(k) : -1;
+      }
+      over_r->typed_data()[b] = false;
+      continue;
+    }
     bool overflow = false;
     T lo[3], hi[3];
     for (int c = 0; c < 3; ++c) { lo[c] = pos[c]; hi[c] = pos[c]; }
@@ -1286,6 +1452,17 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdBlockF32, Block<ffi::F32>, GEARPD_BIND_BLOCK
       .Ret<ffi::Buffer<DT>>()                                                                 \
       .Ret<ffi::Buffer<DT>>()                                                                 \
       .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<ffi::PRED>>()                                                          \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<ffi::PRED>>()                                                          \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<ffi::S32>>()                                                           \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
+      .Ret<ffi::Buffer<DT>>()                                                                 \
       .Ret<ffi::Buffer<DT>>()                                                                 \
       .Ret<ffi::Buffer<DT>>()                                                                 \
       .Ret<ffi::Buffer<DT>>()                                                                 \
@@ -1305,9 +1482,11 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdBlockJvpF32, BlockJvp<ffi::F32>, GEARPD_BIND
       .Arg<ffi::Buffer<DT>>()                                                                 \
       .Arg<ffi::Buffer<ffi::S32>>()                                                           \
       .Arg<ffi::Buffer<DT>>()                                                                 \
+      .Arg<ffi::Buffer<ffi::PRED>>()                                                          \
       .Ret<ffi::Buffer<ffi::S32>>()                                                           \
       .Ret<ffi::Buffer<ffi::S32>>()                                                           \
       .Ret<ffi::Buffer<ffi::S32>>()                                                           \
+      .Ret<ffi::Buffer<ffi::PRED>>()                                                          \
       .Ret<ffi::Buffer<ffi::PRED>>()
 
 XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdRebuildF64, Rebuild<ffi::F64>, GEARPD_BIND_REBUILD(ffi::F64));
