@@ -330,6 +330,22 @@ struct Sums {
 // Slot k of the half pair list: is it a real pair (padding has j = n) whose contact is active?
 // Every output of an inactive pair is zero. The far-pair test before the square root is exact:
 // active <=> dist < ri + rj - cut.
+// pair_geometry's far-pair test, before the square root (exact: active <=> dist < reach, with
+// reach = r_i + r_j - cut); also run on the primal values of dual numbers.
+template <typename U>
+inline bool far_pair(U reach, U d2) { return reach > 0 && d2 > U(1.0001) * reach * reach; }
+
+// A slot that is not active this step: zero history, not touching. hist: it was active at the
+// last step (else it holds nothing to clear, and is not stored again).
+template <typename T>
+inline void retire(uint8_t& hist, T* xi, bool& touch) {
+  if (hist) {
+    store(xi, V3<T>{0, 0, 0});
+    touch = false;
+    hist = 0;
+  }
+}
+
 template <typename T>
 struct PairGeo {
   V3<T> dvec;
@@ -344,7 +360,7 @@ inline PairGeo<T> pair_geometry(int64_t n, int64_t i, int64_t j, const T* pos, c
   g.dvec = load(pos + 3 * i) - load(pos + 3 * j);
   const T ri = r[i], rj = r[j];
   const T reach = ri + rj - L.cut, d2 = dot(g.dvec, g.dvec);
-  if (reach > 0 && d2 > T(1.0001) * reach * reach) return g;
+  if (far_pair(reach, d2)) return g;
   g.dist = d2 > 0 ? sqrt(d2) : T(0);
   g.delta = ri + rj - g.dist;
   g.active = g.delta > L.cut;
@@ -413,14 +429,10 @@ void pair_contacts_scalar(int64_t n, int64_t np, const T* pos, const T* vel, con
                  dy = value_of(pos[3 * i + 1]) - value_of(pos[3 * j + 1]),
                  dz = value_of(pos[3 * i + 2]) - value_of(pos[3 * j + 2]);
       const auto reach = value_of(r[i]) + value_of(r[j]) - cut, d2 = dx * dx + dy * dy + dz * dz;
-      if (!(reach > 0 && d2 > decltype(d2)(1.0001) * reach * reach)) g = pair_geometry(n, i, j, pos, r, L);
+      if (!far_pair(reach, d2)) g = pair_geometry(n, i, j, pos, r, L);
     }
     if (!g.active) {
-      if (hist[k]) {
-        store(xi + 3 * k, V3<T>{0, 0, 0});
-        touch[k] = false;
-        hist[k] = 0;
-      }
+      retire(hist[k], xi + 3 * k, touch[k]);
       continue;
     }
     hist[k] = 1;
@@ -759,12 +771,7 @@ Sums<T> eval_contacts(int64_t n, int64_t np, const T* pos, const T* vel, const T
       const auto rho = rho2 > 0 ? std::sqrt(rho2) : decltype(rho2)(0);
       if (rv + rho - cav_v + margin <= cut_v && rv - (zv + hd_v) + margin <= cut_v &&
           rv - (hd_v - zv) + margin <= cut_v) {  // none active
-        for (int k = 0; k < 3; ++k)
-          if (!c.primed || c.whist[3 * i + k]) {
-            store(wxi + 9 * i + 3 * k, V3<T>{0, 0, 0});
-            wtouch[3 * i + k] = false;
-            c.whist[3 * i + k] = 0;
-          }
+        for (int k = 0; k < 3; ++k) retire(c.whist[3 * i + k], wxi + 9 * i + 3 * k, wtouch[3 * i + k]);
         continue;
       }
     }
@@ -780,11 +787,7 @@ Sums<T> eval_contacts(int64_t n, int64_t np, const T* pos, const T* vel, const T
     T wocc = occ[i];
     for (int k = 0; k < 3; ++k) {
       if (!(deltas[k] > L.cut)) {  // not active (see the pair loop)
-        if (!c.primed || c.whist[3 * i + k]) {
-          store(wxi + 9 * i + 3 * k, V3<T>{0, 0, 0});
-          wtouch[3 * i + k] = false;
-          c.whist[3 * i + k] = 0;
-        }
+        retire(c.whist[3 * i + k], wxi + 9 * i + 3 * k, wtouch[3 * i + k]);
         continue;
       }
       c.whist[3 * i + k] = 1;
