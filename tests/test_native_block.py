@@ -149,6 +149,40 @@ def test_native_tangent_equals_reference_jvp():
             _close(x, y)
 
 
+def test_native_tangent_direction_groups():
+    """More directions than one dual pass holds (kMaxDir = 4: groups of 4 and 1) and two
+    directions: jacfwd through the native tangent contracts to the reference jvp, and the value
+    taken beside it (vmap of jvp, value unbatched) is the forward run's to rounding."""
+    model, s = _case(carrier=True)
+    nat = dataclasses.replace(model, kernel="native", tangent="native")
+    ref = dataclasses.replace(model, kernel="jax")
+
+    def run(x, mdl):  # 5 inputs: restitution and friction enter twice
+        mdl = eqx.tree_at(lambda m: (m.restitution, m.radius, m.friction), mdl,
+                          (x[0] + x[3], mdl.radius * x[1], x[2] + x[4]))
+        st, rec = run_blocks(mdl, s, 2)
+        return rec.dissip_normal + rec.dissip_tangential, st.vel
+
+    x0 = jnp.array([0.7, 1.0, 0.3, 0.0, 0.0])
+    t = jnp.array([1.0, 0.01, 0.5, -0.3, 0.2])
+    _, t_ref = jax.jit(lambda x: jax.jvp(lambda q: run(q, ref), (x,), (t,)))(x0)
+    for k in (5, 2):
+        basis = jnp.eye(5)[:k]
+        val, jac = jax.jit(lambda x, b: jax.vmap(lambda tt: jax.jvp(lambda q: run(q, nat), (x,), (tt,)),
+                                                  out_axes=(None, 0))(b))(x0, basis)
+        fwd = jax.jit(lambda x: run(x, nat))(x0)
+        for a, b in zip(val, fwd):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-10, atol=1e-30)
+        if k == 5:
+            for j, r in zip(jac, t_ref):
+                _close(np.tensordot(np.asarray(t), np.asarray(j), axes=(0, 0)), np.asarray(r))
+        else:  # the first two directions alone: the reference jvp along each
+            for q in range(2):
+                _, rq = jax.jvp(lambda z: run(z, ref), (x0,), (basis[q],))
+                for j, r in zip(jac, rq):
+                    _close(np.asarray(j)[q], np.asarray(r))
+
+
 def test_tangent_option_is_checked():
     model, _ = _case(carrier=False)
     with pytest.raises(ValueError, match="tangent"):
