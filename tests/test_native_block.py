@@ -168,7 +168,7 @@ def test_native_tangent_direction_groups():
     _, t_ref = jax.jit(lambda x: jax.jvp(lambda q: run(q, ref), (x,), (t,)))(x0)
     for k in (5, 2):
         basis = jnp.eye(5)[:k]
-        val, jac = jax.jit(lambda x, b: jax.vmap(lambda tt: jax.jvp(lambda q: run(q, nat), (x,), (tt,)),
+        val, jac = jax.jit(lambda x, b: jax.vmap(lambda tt: jax.jvp(lambda z: run(z, nat), (x,), (tt,)),
                                                   out_axes=(None, 0))(b))(x0, basis)
         fwd = jax.jit(lambda x: run(x, nat))(x0)
         for a, b in zip(val, fwd):
