@@ -9,7 +9,7 @@ windowed costs are measured wall-clock ratios).
 * ``reverse`` / ``forward`` — exact pathwise derivative of the whole rollout (reverse mode with
   block checkpointing, or forward-mode ``jvp``; forward mode and ``windowed`` run the native
   kernel's C++ dual-number block, ``Model.tangent="native"``: the value and every varied
-  variable's derivative in one pass, ~1.3 forward runs for one variable, ~2–2.5 for three).
+  variable's derivative in one pass, ~1.5 forward runs for one variable, ~2 for three).
   Exact for the simulated rollout, and *useful only on short horizons* (about 1 ms of dense-bed
   contact dynamics; beyond that the tangent of the chaotic bed grows exponentially, see issue 4).
   The tool for calibrating contact parameters on impacts.

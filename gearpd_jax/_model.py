@@ -60,7 +60,7 @@ class Model(eqx.Module):
         tangent: how the native block is differentiated (static): ``"reference"`` (default:
             the jvp of the pure-JAX steps; forward and reverse mode, ~80x a native forward run)
             or ``"native"`` (forward mode only: the block on dual numbers in C++, the value and
-            all of ``jacfwd``'s directions in one pass, ~1.6 forward runs for one direction and
+            all of ``jacfwd``'s directions in one pass, ~1.5 forward runs for one direction and
             ~2 for three; ``jax.grad`` / ``vjp`` then fail, JAX cannot transpose an FFI call).
             Only matters when the native kernel runs.
     """

@@ -15,7 +15,7 @@ rule, by ``Model.tangent``:
   the dual pass's, equal to the forward block's to rounding). A ``custom_vmap`` turns a vmap over
   tangents alone (``jacfwd``, or ``vmap`` of ``jvp`` with ``out_axes=None`` for the value) into
   directions of one call, with the primal left unbatched, so the value and K derivatives cost one
-  pass (~1.3 forward runs for one direction, ~2-2.5 for three on the small damper case,
+  pass (~1.5 forward runs for one direction, ~2 for three at N = 29 and N = 304,
   docs/performance.md); any other vmap (ensemble members) becomes members of the call. Forward mode
   only (``jvp``, ``jacfwd``, ``vmap`` of them): JAX cannot transpose an FFI call, so ``grad`` /
   ``vjp`` need ``"reference"``. (``jax.custom_derivatives.linear_call`` would give the native
