@@ -157,24 +157,9 @@ def reference_block(model, s):
 
 # -- the tangent ------------------------------------------------------------------------------
 # model.tangent == "native": forward mode runs BlockJvp (the block on dual numbers,
-# _native/contacts.cc), a few forward costs. An FFI call has no transpose, so reverse mode
+# _native/contacts.cc), the value and all directions in one pass. An FFI call has no transpose, so reverse mode
 # (grad, vjp) needs model.tangent == "reference" (the default): the tangent is then the jvp of
 # the pure-JAX reference, which JAX can transpose.
-
-
-def _layout(tree):
-    """(treedef, float mask, shapes of the leaves) of a pytree: static, no arrays kept."""
-    leaves, treedef = jax.tree.flatten(tree)
-    return treedef, tuple(jnp.issubdtype(jnp.result_type(x), jnp.inexact) for x in leaves), \
-        tuple(jnp.shape(x) for x in leaves)
-
-
-def _tangent_tree(floats, layout):
-    """A tangent pytree from its floating leaves (float0 zeros for the integer / boolean ones)."""
-    treedef, mask, shapes = layout
-    it = iter(floats)
-    return treedef.unflatten([next(it) if m else np.zeros(shp, jax.dtypes.float0)
-                              for m, shp in zip(mask, shapes)])
 
 
 def _jvp_kernel(model, dtype):

@@ -125,8 +125,13 @@ def skin_violated(ps: PairState, skin, weights=None):
     and every ledger term they enter is multiplied by their weight, so a contact of theirs that
     the list misses changes nothing (measured: such a ghost, shoved by whole spheres it cannot
     push back, reached 3 m/s and tripped the check in a settled 4.7 mm bed)."""
+    return _travelled(ps, weights) > 0.5 * skin
+
+
+def _travelled(ps: PairState, weights=None):
+    """The longest path since the last rebuild over the particles the skin check watches."""
     path = ps.path if weights is None else jnp.where(weights > 0, ps.path, 0.0)
-    return jnp.max(path, initial=0.0) > 0.5 * skin
+    return jnp.max(path, initial=0.0)
 
 
 def rebuild(ps: PairState, shifted_pos, skin, weights=None) -> tuple[PairState, Array, Array]:
@@ -164,18 +169,16 @@ def rebuild_native(ps: PairState, pos, skin, cutoff, weights=None) -> tuple[Pair
     sd = jax.ShapeDtypeStruct
     from . import _native
 
-    path = ps.path if weights is None else jnp.where(weights > 0, ps.path, 0.0)
-    keep = jnp.max(path, initial=0.0) <= KEEP_FRACTION * skin
+    keep = _travelled(ps, weights) <= KEEP_FRACTION * skin
     call = jax.ffi.ffi_call(_native.target("Rebuild", pos.dtype), (sd((2, p), jnp.int32), sd((p,), jnp.int32),
-                                   sd((p,), jnp.int32), sd((), bool), sd((), bool)),
+                                   sd((p,), jnp.int32), sd((), bool)),
                             vmap_method="broadcast_all")
-    idx, key, src, overflow, rebuilt = call(pos, ps.key.astype(jnp.int32),
-                                            jnp.asarray(cutoff, pos.dtype), keep)
+    idx, key, src, overflow = call(pos, ps.key.astype(jnp.int32), jnp.asarray(cutoff, pos.dtype), keep)
     found = src >= 0
     srcc = jnp.maximum(src, 0)
     xi = jnp.where(found[:, None], ps.xi[srcc], 0.0)
     touching = jnp.where(found, ps.touching[srcc], False)
     violated = skin_violated(ps, skin, weights)
     new = PairState(idx.astype(ps.idx.dtype), key.astype(ps.key.dtype), xi, touching, ps.nbrs,
-                    jnp.where(rebuilt, jnp.zeros_like(ps.path), ps.path))
+                    jnp.where(keep, ps.path, jnp.zeros_like(ps.path)))
     return new, overflow, violated

@@ -193,6 +193,16 @@ struct Out {
   bool touching, active;
 };
 
+// The law's switches as the contact code branches on them (see contact_k).
+struct Switches {
+  int law;
+  bool sharp_ov, sharp_fr, roll;
+};
+template <typename T>
+inline Switches switches(const Law<T>& L) {
+  return {L.law, L.eps_ov == 0, L.eps_fr == 0, L.rolling && L.mu_roll != 0};
+}
+
 // AbstractContactLaw.__call__ for one contact. The law's switches are template parameters so
 // that the lane loop below is free of control flow (the compiler then runs it in SIMD lanes):
 // LAW 0 Hertz-Mindlin / 1 linear, SHARP_OV overlap smoothing off, SHARP_FR Coulomb smoothing
@@ -202,9 +212,9 @@ struct Out {
 template <int LAW, bool SHARP_OV, bool SHARP_FR, bool ROLL, bool DYN = false, typename T>
 __attribute__((always_inline)) inline Out<T> contact_k(const Law<T>& L, const Props<T>& p, T delta,
                                                        V3<T> n, V3<T> v_rel, V3<T> w_rel, V3<T> xi) {
-  const int law = DYN ? L.law : LAW;
-  const bool sharp_ov = DYN ? L.eps_ov == 0 : SHARP_OV, sharp_fr = DYN ? L.eps_fr == 0 : SHARP_FR;
-  const bool roll = DYN ? (L.rolling && L.mu_roll != 0) : ROLL;
+  const Switches sw = DYN ? switches(L) : Switches{LAW, SHARP_OV, SHARP_FR, ROLL};
+  const int law = sw.law;
+  const bool sharp_ov = sw.sharp_ov, sharp_fr = sw.sharp_fr, roll = sw.roll;
   Out<T> o;
   T d;
   if (sharp_ov) {
@@ -292,7 +302,8 @@ __attribute__((always_inline)) inline Out<T> contact_k(const Law<T>& L, const Pr
 // Calls f.template operator()<LAW, SHARP_OV, SHARP_FR, ROLL>() for the law's switches.
 template <typename T, typename Fn>
 inline void with_law(const Law<T>& L, Fn&& f) {
-  const bool sov = L.eps_ov == 0, sfr = L.eps_fr == 0, roll = L.rolling && L.mu_roll != 0;
+  const Switches sw = switches(L);
+  const bool sov = sw.sharp_ov, sfr = sw.sharp_fr, roll = sw.roll;
 #define GEARPD_LAW(LAW)                                                          \
   if (sov && sfr && roll) f.template operator()<LAW, true, true, true>();        \
   else if (sov && sfr) f.template operator()<LAW, true, true, false>();          \
@@ -302,7 +313,7 @@ inline void with_law(const Law<T>& L, Fn&& f) {
   else if (sfr) f.template operator()<LAW, false, true, false>();                \
   else if (roll) f.template operator()<LAW, false, false, true>();               \
   else f.template operator()<LAW, false, false, false>();
-  if (L.law == 0) {
+  if (sw.law == 0) {
     GEARPD_LAW(0)
   } else {
     GEARPD_LAW(1)
@@ -327,9 +338,6 @@ struct Sums {
   int32_t new_pp, new_pw;
 };
 
-// Slot k of the half pair list: is it a real pair (padding has j = n) whose contact is active?
-// Every output of an inactive pair is zero. The far-pair test before the square root is exact:
-// active <=> dist < ri + rj - cut.
 // pair_geometry's far-pair test, before the square root (exact: active <=> dist < reach, with
 // reach = r_i + r_j - cut); also run on the primal values of dual numbers.
 template <typename U>
@@ -346,6 +354,8 @@ inline void retire(uint8_t& hist, T* xi, bool& touch) {
   }
 }
 
+// Slot k of the half pair list: is it a real pair (padding has j = n) whose contact is active?
+// Every output of an inactive pair is zero.
 template <typename T>
 struct PairGeo {
   V3<T> dvec;
@@ -366,17 +376,6 @@ inline PairGeo<T> pair_geometry(int64_t n, int64_t i, int64_t j, const T* pos, c
   g.active = g.delta > L.cut;
   return g;
 }
-
-struct SlotCache;
-
-// The contacts of the pair list, one at a time (the dual numbers of the tangent). pair_geometry's
-// far-pair test runs first on the primal values (the same test, so the same decision), and a
-// slot that was inactive at the last step is not stored again (see SlotCache).
-template <typename T>
-void pair_contacts_scalar(int64_t n, int64_t np, const T* pos, const T* vel, const T* w,
-                          const T* r, const T* m, const T* in, const T* occ, const int32_t* ii,
-                          const int32_t* jj, T* xi, bool* touch, const T* par, const Law<T>& L,
-                          T* F, int64_t stride, Sums<T>& s, SlotCache& c);
 
 // What a block's steps remember about its pair and wall slots between steps (one member, one
 // pair list). `live`: the slots of real pairs (padding, j = n, is zeroed at the first step and
@@ -413,6 +412,9 @@ inline int64_t keep_active(int cnt, const T* margin, T cut, Slot slot, int32_t* 
   return na;
 }
 
+// The contacts of the pair list, one at a time (the dual numbers of the tangent). pair_geometry's
+// far-pair test runs first on the primal values (the same test, so the same decision), and a
+// slot that was inactive at the last step is not stored again (see SlotCache).
 template <typename T>
 void pair_contacts_scalar(int64_t n, int64_t np, const T* pos, const T* vel, const T* w,
                           const T* r, const T* m, const T* in, const T* occ, const int32_t* ii,
@@ -1088,6 +1090,7 @@ ffi::Error Block(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> a
 // (pos, vel, angvel, forces, xi, path, wxi, scal), each (M, K, ...). Directions are run kMaxDir
 // at a time (the primal is recomputed per group; its outputs are written by the first group).
 constexpr int kMaxDir = 4;
+constexpr int kJvpOuts[8] = {0, 1, 2, 3, 8, 9, 10, 11};  // Block's floating outputs among its inputs
 
 template <typename T>
 struct JvpIo {  // one member's buffers; tan[q] / dout[q] point at direction k0 of member b
@@ -1126,9 +1129,8 @@ void jvp_member(const JvpIo<T>& io, int32_t law, int32_t rolling, double eps_ov,
                  reinterpret_cast<bool*>(wtouch.data()), a[11].data(), cnt, a[4].data(),
                  a[5].data(), a[6].data(), a[7].data(), io.idx, a[12].data(), a[13].data(), law,
                  rolling, eps_ov, eps_fr, frame, carrier, weighted);
-  const int outs[8] = {0, 1, 2, 3, 8, 9, 10, 11};  // Block's floating outputs among the inputs
   for (int o = 0; o < 8; ++o) {
-    const std::vector<D>& x = a[outs[o]];
+    const std::vector<D>& x = a[kJvpOuts[o]];
     if (io.pout[o])
       for (size_t e = 0; e < x.size(); ++e) io.pout[o][e] = x[e].val();
     for (int k = 0; k < K; ++k)
@@ -1197,7 +1199,6 @@ ffi::Error BlockJvp(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT
   }
   ffi::Result<ffi::Buffer<DT>>* pres[8] = {&pos_r, &vel_r, &angvel_r, &forces_r, &xi_r, &path_r, &wxi_r, &scal_r};
   ffi::Result<ffi::Buffer<DT>>* dres[8] = {&dpos_r, &dvel_r, &dangvel_r, &dforces_r, &dxi_r, &dpath_r, &dwxi_r, &dscal_r};
-  const int outs[8] = {0, 1, 2, 3, 8, 9, 10, 11};
   for (int64_t b = 0; b < nb; ++b) {
     for (int64_t k0 = 0; k0 < ndir; k0 += kMaxDir) {
       JvpIo<T> io;
@@ -1209,7 +1210,7 @@ ffi::Error BlockJvp(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT
         io.tstride[q] = pq;
       }
       for (int o = 0; o < 8; ++o) {
-        const int64_t pq = primal[outs[o]]->element_count() / nb;
+        const int64_t pq = primal[kJvpOuts[o]]->element_count() / nb;
         io.pout[o] = k0 == 0 ? (*pres[o])->typed_data() + b * pq : nullptr;
         io.dout[o] = (*dres[o])->typed_data() + (b * ndir + k0) * pq;
         io.dstride[o] = pq;
@@ -1237,13 +1238,12 @@ ffi::Error BlockJvp(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT
 // (sorted) list, or -1. Cell list over the positions' bounding box, cells >= cutoff.
 // gearpd_jax._pairs.rebuild (jax-md's cell list + sort + history lookup) is the reference.
 // keep[b]: the old list is still complete (no particle travelled far since it was built; the
-// caller decides, see _pairs.rebuild_native): it is returned as it is (src the identity) and
-// rebuilt[b] is false.
+// caller decides, see _pairs.rebuild_native): it is returned as it is (src the identity).
 template <ffi::DataType DT>
 ffi::Error Rebuild(ffi::Buffer<DT> pos_b, ffi::Buffer<ffi::S32> oldkey_b, ffi::Buffer<DT> cut_b,
                    ffi::Buffer<ffi::PRED> keep_b, ffi::ResultBuffer<ffi::S32> idx_r,
                    ffi::ResultBuffer<ffi::S32> key_r, ffi::ResultBuffer<ffi::S32> src_r,
-                   ffi::ResultBuffer<ffi::PRED> over_r, ffi::ResultBuffer<ffi::PRED> rebuilt_r) {
+                   ffi::ResultBuffer<ffi::PRED> over_r) {
   using T = ffi::NativeType<DT>;
   auto pdims = pos_b.dimensions();
   auto kdims = oldkey_b.dimensions();
@@ -1266,7 +1266,6 @@ ffi::Error Rebuild(ffi::Buffer<DT> pos_b, ffi::Buffer<ffi::S32> oldkey_b, ffi::B
     int32_t* jj = ii + np;
     int32_t* key = key_r->typed_data() + b * np;
     int32_t* src = src_r->typed_data() + b * np;
-    rebuilt_r->typed_data()[b] = !keep_b.typed_data()[b];
     if (keep_b.typed_data()[b]) {
       for (int64_t k = 0; k < np; ++k) {
         const int64_t kk = oldkey[k];
@@ -1489,7 +1488,6 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdBlockJvpF32, BlockJvp<ffi::F32>, GEARPD_BIND
       .Ret<ffi::Buffer<ffi::S32>>()                                                           \
       .Ret<ffi::Buffer<ffi::S32>>()                                                           \
       .Ret<ffi::Buffer<ffi::S32>>()                                                           \
-      .Ret<ffi::Buffer<ffi::PRED>>()                                                          \
       .Ret<ffi::Buffer<ffi::PRED>>()
 
 XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdRebuildF64, Rebuild<ffi::F64>, GEARPD_BIND_REBUILD(ffi::F64));
