@@ -56,7 +56,9 @@ from ._design import (
     counts,
     member_dissipation,
     neutral,
+    pilot_settle,
     prepare,
+    window_stationarity,
 )
 from ._simulate import build, characteristic_speed, time_step_bounds
 
@@ -72,9 +74,11 @@ def _spec_at(spec: DesignSpec, rpm: float) -> DesignSpec:
 def speed_settings(spec: DesignSpec, rpms, design) -> dict:
     """The static settings every speed of a batch shares, for the centre ``design``
     ``(d_mm, fill, e[, mu])``: ``dt`` (the smallest default time step of the speeds, or the
-    spec's explicit ``dt``), ``rebuild_every`` (the smallest cadence at that dt) and, for the gear
-    excitation, ``table_dt`` (the finest default grid of the kinematics tables). Host-side and
-    cheap (no packing, no torsional solve). Pass the same dict for every batch of a sweep so that
+    spec's explicit ``dt``), ``rebuild_every`` (the smallest cadence at that dt), ``settle`` (s:
+    the spec's, or with ``"auto"`` the longest :func:`pilot_settle` over the speeds, which runs
+    one short ``simulate`` per speed) and, for the gear excitation, ``table_dt`` (the finest
+    default grid of the kinematics tables). Host-side (no packing, no torsional solve beyond the
+    pilots'). Pass the same dict for every batch of a sweep so that
     its rows do not depend on how the speeds were grouped."""
     rpms = [float(r) for r in rpms]
     if not rpms:
@@ -84,7 +88,9 @@ def speed_settings(spec: DesignSpec, rpms, design) -> dict:
     dt = min(dts)
     cadence = min(build(c.replace(excitation="none" if c.excitation == "gear" else c.excitation, dt=dt),
                         n_particles=1)[0].rebuild_every for c in cfgs)
-    out = {"dt": float(dt), "rebuild_every": int(cadence), "table_dt": None}
+    out = {"dt": float(dt), "rebuild_every": int(cadence), "table_dt": None,
+           # one settle for the batch: the longest that any speed's pilot asks for
+           "settle": max(pilot_settle(_spec_at(spec, r), design) for r in rpms)}
     if cfgs[0].excitation == "gear":
         from ._gear_excitation import MAX_GRID_DT
         from ._torsional import preset
@@ -164,7 +170,7 @@ def _member(prep: Prepared, x, model, pos, angle, mode, idx, checkpoint):
     p = prep._replace(model=model)
     if mode is None:
         res = member_dissipation(p, x, pos, angle, checkpoint)
-        return res.dissipated, res.bad, jnp.zeros((0,), res.dissipated.dtype)
+        return res.dissipated, res.bad, jnp.zeros((0,), res.dissipated.dtype), res.per_block
     ii = jnp.asarray(idx)
 
     def f(xv):
@@ -179,7 +185,7 @@ def _member(prep: Prepared, x, model, pos, angle, mode, idx, checkpoint):
         g, (val, bad) = jax.jacfwd(f, has_aux=True)(x[ii])
     else:
         g, (val, bad) = jax.grad(f, has_aux=True)(x[ii])
-    return val, bad, g
+    return val, bad, g, jnp.zeros((0,), val.dtype)
 
 
 def _run(prep, x, shared, varying, pos, angles, *, mask, mesh, chunk, mode, idx, checkpoint):
@@ -249,7 +255,9 @@ class SpeedEvaluation:
     mean per cycle with respect to ``vary`` (physical units, d in mm) and its standard error
     over seeds; ``n_particles`` (after the cap), ``n_requested``, ``capped``, ``n_slots``;
     ``dt``, ``rebuild_every`` shared by the batch; ``wall_s`` (compilation included) and
-    ``members``/``devices``/``chunk`` of the run."""
+    ``members``/``devices``/``chunk`` of the run; ``settle_s`` (s) and, without a gradient,
+    ``window``: each speed's stationarity test of the window (the seeds' mean per-cycle series,
+    :func:`gearpd_jax._design.window_stationarity`)."""
 
     rpms: np.ndarray
     design: tuple
@@ -270,13 +278,17 @@ class SpeedEvaluation:
     members: int
     devices: int
     chunk: int
+    settle_s: float = math.nan
+    window: list | None = None
 
     def evaluation(self, k: int) -> Evaluation:
         """The :class:`Evaluation` of speed ``k`` (as :func:`evaluate_design` returns it)."""
         return Evaluation(self.design, float(self.dissipated_per_cycle_J[k]),
                           float(self.stderr_per_cycle_J[k]), float(self.dissipated_J[k]),
                           self.per_seed_J[k].tolist(), self.n_particles, self.n_slots,
-                          self.capped, self.n_requested)
+                          self.capped, self.n_requested, self.settle_s,
+                          None if self.window is None else self.window[k].steady,
+                          None if self.window is None else self.window[k].to_dict())
 
 
 def _se(a, axis):
@@ -349,9 +361,9 @@ def evaluate_speeds(spec: DesignSpec, rpms, diameter_mm, fill, restitution, fric
     run_prep = neutral(prep)
     # Block checkpointing matters only to reverse mode (forward and jvp store nothing).
     ck = bool(checkpoint) and grad == "reverse"
-    val, bad, g = _RUN(run_prep, jnp.asarray(x, float), shared, varying, pos, angles, mask=mask,
+    out = _RUN(run_prep, jnp.asarray(x, float), shared, varying, pos, angles, mask=mask,
                        mesh=mesh, chunk=ch, mode=grad, idx=idx, checkpoint=ck)
-    val, bad, g = (np.asarray(a)[:b] for a in jax.block_until_ready((val, bad, g)))
+    val, bad, g, win = (np.asarray(a)[:b] for a in jax.block_until_ready(out))
     check_bad(bad, "speed batch")
     wall = time.perf_counter() - t0
     per_seed = val.reshape(r_n, s_n, h_n).sum(axis=2)
@@ -363,6 +375,11 @@ def evaluate_speeds(spec: DesignSpec, rpms, diameter_mm, fill, restitution, fric
         gp = gs.mean(axis=1) * scale[:, None]
         gse = _se(gs, 1) * scale[:, None]
     n_eff, n_req, capped = counts(prep, x[0], x[1])
+    steady = None
+    if grad is None:  # the window's stationarity per speed (the seeds' mean series)
+        win = win.reshape(r_n, s_n, h_n, -1).sum(axis=2)
+        steady = [window_stationarity(p, w) for p, w in zip(batch.preps, win)]
     return SpeedEvaluation(np.asarray(batch.rpms), x, mean * scale, _se(per_seed, 1) * scale, mean,
                            per_seed, gp, gse, vary, n_eff, n_req, capped, prep.model.n,
-                           float(prep.model.dt), prep.model.rebuild_every, wall, b, n_dev, ch)
+                           float(prep.model.dt), prep.model.rebuild_every, wall, b, n_dev, ch,
+                           prep.settle_s, steady)

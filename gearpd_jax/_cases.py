@@ -75,8 +75,19 @@ def _history(res) -> dict:
     return {k: np.asarray(res.records[k]).tolist() for k in HISTORY_COLUMNS}
 
 
+def bed_key(cfg: SimulationConfig) -> tuple:
+    """What identifies a bed that cases may share (:func:`run_cases` with ``share_settle``): the
+    particle count and size, the hole, the precision and the seed. Speed, load class, excitation,
+    materials, friction, restitution, contact law and carrier are not in it: a settled bed of
+    the same spheres in the same hole is a valid start under any of them, and each case's own
+    settle re-equilibrates it. The seed is, so an ensemble over seeds stays an ensemble of
+    independent packings."""
+    return (cfg.diameter_mm, cfg.fill, cfg.bed_fraction, cfg.hole_diameter_mm, cfg.hole_depth_mm,
+            cfg.precision, cfg.seed)
+
+
 def run_cases(configs, *, out=None, tags=None, history=None, progress: bool = True, log=None,
-              **simulate_kw) -> list[dict]:
+              share_settle: bool = False, **simulate_kw) -> list[dict]:
     """Run :func:`simulate` for each config; return (and append to ``out``) one row per case.
 
     Args:
@@ -89,6 +100,13 @@ def run_cases(configs, *, out=None, tags=None, history=None, progress: bool = Tr
             :func:`plot_dissipation_history` draws) as the row's ``history``.
         progress: each case's progress bar and, after each case, a line with the cases done and
             a rough time left (the mean wall time per case so far; cases differ in cost).
+        share_settle: the first case run of each bed (:func:`bed_key`) settles from its random
+            packing; the bed's later cases start from that case's final, settled state (its
+            positions, velocities and spins; ``simulate(start=...)``) and settle again by their
+            own ``settle`` (``"auto"``: until stationary, from a settled bed usually the minimum
+            of ``settle_window`` cycles). The row's ``start`` says which: ``"packing"`` or the
+            case it started from. A resumed run has no state of the cases already in the file,
+            so its first new case of a bed settles from the packing.
         log: callable for messages (default: print to stderr).
         **simulate_kw: passed to :func:`simulate` (``rebuild_every``, ``min_pairs_per_particle``, ...).
 
@@ -127,6 +145,7 @@ def run_cases(configs, *, out=None, tags=None, history=None, progress: bool = Tr
     if out is not None and os.path.dirname(str(out)):
         os.makedirs(os.path.dirname(str(out)), exist_ok=True)
     rows, walls = [], []
+    beds = {}  # bed_key -> (settled state, the case it came from)
     todo = sum(case_key(c) not in done for c in configs)
     for i, cfg in enumerate(configs):
         key = case_key(cfg)
@@ -134,15 +153,22 @@ def run_cases(configs, *, out=None, tags=None, history=None, progress: bool = Tr
             row = done[key]
         else:
             t0 = time.perf_counter()
+            bed = beds.get(bed_key(cfg)) if share_settle else None
             try:
-                res = simulate(cfg, progress=progress, log=log, **simulate_kw)
+                res = simulate(cfg, progress=progress, log=log,
+                               start=None if bed is None else bed[0], **simulate_kw)
             except ValueError as e:
                 if not str(e).startswith("fill:"):
                     raise
                 row = {"config": cfg.to_dict(), "skipped": str(e)}
                 log(f"skipped {_describe(cfg)}: {e}")
             else:
-                row = dict(res.summary, config=cfg.to_dict())
+                row = dict(res.summary, config=cfg.to_dict(),
+                           start="packing" if bed is None else bed[1])
+                if share_settle and bed is None:
+                    st = res.state
+                    beds[bed_key(cfg)] = ({"pos": np.asarray(st.pos), "vel": np.asarray(st.vel),
+                                           "angvel": np.asarray(st.angvel)}, _describe(cfg))
                 if history is not None and history(cfg):
                     row["history"] = _history(res)
             if tags is not None:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import itertools
 import sys
 
+from ._config import settle_arg
 from .cli import _SIM_OPTIONS
 
 _GRID = ("diameter_mm", "rpm", "load_class", "seed")  # set by the grid options, not one value
@@ -41,10 +42,14 @@ def add_subparsers(sub) -> None:
     c = p.add_argument_group("every case (as `gearpd simulate`)")
     for flag, key, typ, hlp in _SIM_OPTIONS:
         if key not in _GRID:
-            c.add_argument(flag, dest=key, type=typ, default=None, help=hlp)
+            c.add_argument(flag, dest=key, type=typ or settle_arg, default=None, help=hlp)
     c.add_argument("--carrier", action="store_true", default=None,
                    help="put the hole on the paper's equivalent carrier (Eq. 2) and report the "
                    "damping effect De (Eq. 17) per case")
+    c.add_argument("--share-settle", action="store_true",
+                   help="settle each (diameter, fill, seed, hole) bed once from its packing and start "
+                   "the grid's other speeds and load classes from that settled bed, each with its "
+                   "own settle (--settle auto re-equilibrates it; docs/steady_state.md)")
     c.add_argument("--config", metavar="FILE.toml", help="read the case options from a TOML file "
                    "(the keys of `gearpd simulate --config`); command-line options override it")
     o = p.add_argument_group("output")
@@ -154,7 +159,8 @@ def run_cases_cmd(args) -> int:
 
     print(f"gearpd: {len(configs)} case(s) → {args.out}", file=sys.stderr)
     rows = run_cases(configs, out=args.out, progress=not args.no_progress,
-                     history=(lambda c: True) if args.history else None)
+                     history=(lambda c: True) if args.history else None,
+                     share_settle=args.share_settle)
     print(f"gearpd: {len(rows)} case(s) in {args.out} ({len(configs) - len(rows)} skipped)",
           file=sys.stderr)
     _print_rows(rows)
@@ -173,13 +179,18 @@ def run_cases_cmd(args) -> int:
 
 def _print_rows(rows, file=sys.stdout) -> None:
     """One line per case: the grid values, N, the dissipation (J) and De when there is one."""
-    print(" d (mm)    rpm class seed     N  dissipated (J)  per mesh cycle (J)  collisions      De (%)",
-          file=file)
+    print(" d (mm)    rpm class seed     N  dissipated (J)  per mesh cycle (J)  collisions      De (%)"
+          "  settle (s)  steady", file=file)
     for r in rows:
         per = r.get("dissipated_per_cycle_J")
         de = r.get("carrier", {}).get("De")
         print(f"{r['diameter_mm']:7g} {r['rpm']:6g} {r['load_class']:5d} {r['seed']:4d} "
               f"{r['n_particles']:5d}  {r['dissipated_J']['total']:14.4e}  "
               f"{per if per is not None else float('nan'):18.4e}  "
-              f"{sum(r['collisions'].values()):10d}  {100 * de if de is not None else float('nan'):10.2f}",
+              f"{sum(r['collisions'].values()):10d}  {100 * de if de is not None else float('nan'):10.2f}"
+              f"  {r.get('settle_s', float('nan')):10.4g}  {_steady_word(r.get('steady', 'n/a'))}",
               file=file)
+
+
+def _steady_word(v) -> str:
+    return {True: "yes", False: "NO", None: "untested"}.get(v, str(v))

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import sys
 
+from ._config import settle_arg
+
 from optimize._cli import check_plot_path, default_excitation, parse_range, print_result
 
 
@@ -71,7 +73,9 @@ def add_subparsers(subparsers) -> None:
     sw.add_argument("--fill", type=float, default=0.6, help="filling rate ψ" + _D)
     sw.add_argument("--restitution", type=float, default=0.7, help="restitution e" + _D)
     sw.add_argument("--duration", type=float, default=0.01, help="measurement window (s)" + _D)
-    sw.add_argument("--settle", type=float, default=0.005, help="settling time (s)" + _D)
+    sw.add_argument("--settle", type=settle_arg, default="auto",
+                    help="auto (settle until stationary, one pilot run per speed) or a settling "
+                         "time, s" + _D)
     sw.add_argument("--seeds", type=int, default=2, help="ensemble size" + _D)
     sw.add_argument("--holes", type=int, default=1, help="1 or the gear's 8 holes" + _D)
     sw.add_argument("--excitation", default=None, help="gear (default), sine or none")

@@ -45,7 +45,13 @@ class SimulationConfig:
         hole_diameter_mm, hole_depth_mm, hole_radius_mm: the hole (hole_radius is the pitch
             radius of its centre).
         hole_angle_deg: angular position of the hole on the gear (gravity phase).
-        duration: measured time after settling, s. settle: settling time, s.
+        duration: measured time after settling, s.
+        settle: ``"auto"`` (default: settle until the dissipation per cycle is stationary over
+            the last ``settle_window`` cycles, see :mod:`gearpd_jax._steady`, at most
+            ``settle_max`` s) or a fixed settling time, s (its measured window is checked by
+            the same test).
+        settle_max: the cap of the automatic settle, s (reaching it is reported, never silent).
+        settle_window: cycles of the excitation the automatic settle tests (at least 4).
         dt: time step, s (None: from the Hertz contact and Rayleigh times).
         seed: packing seed. precision: 64 or 32 (bits).
         law: ``hertz`` or ``linear`` (the paper's Eq. 5).
@@ -79,7 +85,9 @@ class SimulationConfig:
     hole_radius_mm: float = 30.0
     hole_angle_deg: float = 0.0
     duration: float = 0.02
-    settle: float = 0.01
+    settle: float | str = "auto"
+    settle_max: float = 0.2
+    settle_window: int = 8
     dt: float | None = None
     seed: int = 0
     precision: int = 64
@@ -126,6 +134,28 @@ class SimulationConfig:
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+    @property
+    def auto_settle(self) -> bool:
+        """Whether the settle ends at steady state (``settle="auto"``)."""
+        return isinstance(self.settle, str)
+
+    @property
+    def settle_horizon(self) -> float:
+        """The longest settle this case can run, s: ``settle`` or, when automatic, ``settle_max``."""
+        return float(self.settle_max) if self.auto_settle else float(self.settle)
+
+
+def settle_arg(text: str):
+    """The command line's ``--settle``: ``auto`` or a time in s (an ``argparse`` type)."""
+    import argparse  # noqa: PLC0415
+
+    if text == "auto":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected 'auto' or a time in s, got {text!r}") from None
 
 
 def _num(name, value, lo=None, hi=None, lo_open=False, hi_open=False, integer=False):
@@ -179,7 +209,13 @@ def validate(c: SimulationConfig) -> None:
     _num("sine_freq", c.sine_freq, 0)
     _num("hole_angle_deg", c.hole_angle_deg)
     _num("duration", c.duration, 0)
-    _num("settle", c.settle, 0)
+    if isinstance(c.settle, str):
+        if c.settle != "auto":
+            raise ValueError(f"settle: expected 'auto' or a time in s, got {c.settle!r}")
+    else:
+        _num("settle", c.settle, 0)
+    _num("settle_max", c.settle_max, 0, lo_open=True)
+    _num("settle_window", c.settle_window, 4, integer=True)
     if c.dt is not None:
         _num("dt", c.dt, 0, lo_open=True)
     _num("seed", c.seed, 0, integer=True)

@@ -39,6 +39,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+import sys
 from typing import NamedTuple
 
 import equinox as eqx
@@ -50,7 +51,8 @@ from . import _pairs
 from ._config import SimulationConfig
 from ._integrate import initial_state, run_blocks, shifted
 from ._packing import _fcc_sites, random_packing
-from ._simulate import MAX_REBUILD_EVERY, allocate_pairs, build
+from ._simulate import MAX_REBUILD_EVERY, allocate_pairs, build, simulate
+from ._steady import cycle_time, per_cycle_series, revolution_cycles, stationarity
 
 #: Bounds of the design variables (physical units: mm, -, -, -).
 BOUNDS = {
@@ -175,7 +177,11 @@ class DesignSpec:
         holes: 1 (the hole at ``hole_angle_deg``) or the number of holes on the gear (8 in the
             paper), at angles ``hole_angle + 2π k / holes``; their dissipations are summed.
         seeds: initial packings of the ensemble (common to every design: common random numbers).
-        settle, duration: settling time and measurement window, s.
+        settle: ``"auto"`` (default) or a settling time, s. ``"auto"`` is resolved per stencil
+            (or speed batch) by :func:`pilot_settle`: one ``simulate`` of the centre design
+            with the first seed and ``settle="auto"``, times :data:`PILOT_MARGIN`, shared by
+            every design and seed of the stencil (one compiled settle, common random numbers).
+        duration: measurement window, s.
         config: other SimulationConfig fields (hole size, friction, dt, law, …) as a dict.
     """
 
@@ -184,7 +190,7 @@ class DesignSpec:
     excitation: str = "gear"
     holes: int = 1
     seeds: tuple = (0, 1, 2, 3)
-    settle: float = 0.005
+    settle: float | str = "auto"
     duration: float = 0.01
     config: dict = dataclasses.field(default_factory=dict)
 
@@ -202,11 +208,41 @@ class DesignSpec:
         return SimulationConfig(diameter_mm=float(diameter_mm), fill=float(fill),
                                 restitution=float(restitution), rpm=float(self.rpm),
                                 load_class=int(self.load_class), excitation=self.excitation,
-                                settle=float(self.settle), duration=float(self.duration), **kw)
+                                settle=self.settle if isinstance(self.settle, str)
+                                else float(self.settle), duration=float(self.duration), **kw)
 
     @property
     def mesh_period(self) -> float:
         return 60.0 / (TEETH * self.rpm) if self.rpm > 0 else float("nan")
+
+
+#: The design path's settle is the pilot's automatic settle times this factor (other seeds and
+#: the stencil's other designs may settle a little later than the pilot).
+PILOT_MARGIN = 1.25
+
+
+@functools.lru_cache(maxsize=256)
+def _pilot(cfg: SimulationConfig) -> tuple[float, bool]:
+    msgs = []
+    res = simulate(cfg.replace(duration=cycle_time(cfg.rpm, cfg.excitation, cfg.sine_freq)),
+                   progress=False, log=msgs.append)
+    return float(res.summary["settle_s"]), bool(res.summary["settle_capped"])
+
+
+def pilot_settle(spec: DesignSpec, design, log=None) -> float:
+    """The fixed settle (s) that ``spec.settle="auto"`` stands for at ``design``: the automatic
+    settle of one ``simulate`` run (the first seed's random packing, one hole at the spec's hole
+    angle) times :data:`PILOT_MARGIN`. A numeric ``spec.settle`` is returned as is. Cached per
+    configuration for the session; a capped pilot is reported on ``log``."""
+    if not isinstance(spec.settle, str):
+        return float(spec.settle)
+    cfg = spec.base_config(*design).replace(seed=int(spec.seeds[0]), carrier=False)
+    t, capped = _pilot(cfg)
+    if capped:
+        (log or (lambda m: print(f"gearpd: {m}", file=sys.stderr)))(
+            f"the settle pilot at {design[0]:g} mm, {spec.rpm:g} rpm reached settle_max = "
+            f"{cfg.settle_max:g} s without a stationary window; using it")
+    return PILOT_MARGIN * t
 
 
 class Prepared(NamedTuple):
@@ -216,7 +252,10 @@ class Prepared(NamedTuple):
     packings (S, n_slots, 3); ``angles`` (H,) hole angles; ``pairs``: pair-list template;
     ``settle_blocks``, ``meas_blocks``: block counts; ``hole_radius``, ``hole_depth``,
     ``bed_fraction``: for the continuous count; ``n_cap``: the count cap (the number of
-    spheres the packing generator places, ``inf`` when the designs' counts fit)."""
+    spheres the packing generator places, ``inf`` when the designs' counts fit); ``settle_s``:
+    the settle the blocks stand for, s (``"auto"`` resolved); ``cycle_s`` and
+    ``revolution_cycles``: the excitation's cycle and the gravity swing's period in cycles for
+    the window's stationarity test (:func:`window_stationarity`)."""
 
     model: object
     pos: jnp.ndarray
@@ -230,6 +269,9 @@ class Prepared(NamedTuple):
     mesh_period: float
     measured_time: float
     n_cap: float = math.inf
+    settle_s: float = math.nan
+    cycle_s: float = math.nan
+    revolution_cycles: float | None = None
 
 
 @functools.lru_cache(maxsize=64)
@@ -286,17 +328,20 @@ def _template_model(cfg: SimulationConfig, n_slots: int, table_dt: float | None)
 
 def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: float = 0.02,
             extra_capacity: int = 4, *, dt: float | None = None, rebuild_every: int | None = None,
-            table_dt: float | None = None) -> Prepared:
+            table_dt: float | None = None, settle: float | None = None) -> Prepared:
     """Set up a stencil of designs ``[(d_mm, fill, e[, mu]), …]`` (the first is the centre:
     dt, cadence and skin come from it). ``n_slots`` defaults to the most any design needs,
     capped at the number the packing generator can place (see :func:`_packings`).
 
     ``dt``, ``rebuild_every``, ``table_dt``: overrides of the time step (s), the pair-list
     cadence (steps) and the gear table's spacing (s), so that the set-ups of several speeds
-    share their static structure (:mod:`gearpd_jax._batch`)."""
+    share their static structure (:mod:`gearpd_jax._batch`); ``settle``: the settle in s
+    (default: ``spec.settle``, ``"auto"`` resolved by :func:`pilot_settle` at the centre)."""
     designs = [tuple(float(v) for v in x) for x in designs]
     for x in designs:
         validate_design(*x)
+    spec = dataclasses.replace(spec, settle=float(settle) if settle is not None
+                               else pilot_settle(spec, designs[0]))
     d0, f0, e0 = designs[0][:3]
     mu0 = designs[0][3] if len(designs[0]) > 3 else None
     cfg = spec.base_config(d0, f0, e0, mu0)
@@ -322,10 +367,13 @@ def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: flo
     dt = float(model.dt)
     m = model.rebuild_every
     settle_blocks = max(0, math.ceil(spec.settle / dt / m))
+    cycle = cycle_time(cfg.rpm, cfg.excitation, cfg.sine_freq)
     meas_blocks = max(1, math.ceil(spec.duration / dt / m))
     angles = cfg.hole_angle_deg * math.pi / 180 + 2 * math.pi * np.arange(spec.holes) / spec.holes
     return Prepared(model, jnp.asarray(pos), jnp.asarray(angles), pairs, settle_blocks, meas_blocks,
-                    hole_r, depth, cfg.bed_fraction, spec.mesh_period, meas_blocks * m * dt, n_cap)
+                    hole_r, depth, cfg.bed_fraction, spec.mesh_period, meas_blocks * m * dt, n_cap,
+                    settle_blocks * m * dt, cycle, revolution_cycles(cfg.rpm, cycle, cfg.frame,
+                                                                     cfg.gravity))
 
 
 def effective_count(prep: Prepared, diameter_m, fill):
@@ -396,12 +444,27 @@ def member_dissipation(prep: Prepared, x, pos, angle, checkpoint: bool = True) -
 
 
 def ensemble_dissipation(prep: Prepared, x, checkpoint: bool = True):
-    """Per-seed dissipation summed over holes (S,), J, and a bad flag (S,); vmapped (pure)."""
+    """Per-seed dissipation summed over holes (S,), J, a bad flag (S,), and the per-seed
+    cumulative dissipation at each block end of the window (S, B), J; vmapped (pure)."""
     def per_seed(pos):
         res = jax.vmap(lambda a: member_dissipation(prep, x, pos, a, checkpoint))(prep.angles)
-        return jnp.sum(res.dissipated), jnp.max(res.bad)
+        return jnp.sum(res.dissipated), jnp.max(res.bad), jnp.sum(res.per_block, axis=0)
 
     return jax.vmap(per_seed)(prep.pos)
+
+
+def window_stationarity(prep: Prepared, per_block):
+    """The stationarity test (:func:`gearpd_jax._steady.stationarity`) of an ensemble's window:
+    ``per_block`` (S, B) or (B,) cumulative dissipation at the window's block ends (J), seeds
+    averaged, cut into the excitation's cycles (``prep.cycle_s``); the gravity swing is removed
+    from windows of a revolution or more (full frame). Returns a :class:`gearpd_jax._steady.Stationarity`."""
+    cum = np.asarray(per_block, float)
+    cum = cum.mean(axis=0) if cum.ndim == 2 else cum
+    m = prep.model
+    step = m.rebuild_every * float(m.dt)
+    t = step * np.arange(1, cum.shape[-1] + 1)
+    cycle = prep.cycle_s if math.isfinite(prep.cycle_s) and prep.cycle_s > 0 else step
+    return stationarity(per_cycle_series(t, cum, 0.0, cycle), period=prep.revolution_cycles)
 
 
 def per_cycle(prep: Prepared, total):
@@ -413,7 +476,10 @@ def per_cycle(prep: Prepared, total):
 class Evaluation:
     """Ensemble objective of one design (host values): per-cycle mean, its standard error, the
     per-seed totals (J), the particle count (continuous, after the cap), the slot count, and
-    whether the count was capped (``n_requested``: the count ψ asked for)."""
+    whether the count was capped (``n_requested``: the count ψ asked for), the settle
+    before the window, s (``settle_s``), and the window's stationarity test on the seeds' mean
+    per-cycle series (``steady``: True, False or None = too short to test; ``stationarity``:
+    its details, :func:`window_stationarity`)."""
 
     design: tuple
     dissipated_per_cycle_J: float
@@ -424,6 +490,9 @@ class Evaluation:
     n_slots: int
     capped: bool = False
     n_requested: float = math.nan
+    settle_s: float = math.nan
+    steady: bool | None = None
+    stationarity: dict | None = None
 
 
 _JIT = {}
@@ -432,7 +501,8 @@ _JIT = {}
 def neutral(prep: Prepared) -> Prepared:
     """``prep`` without its host-side per-speed floats (mesh period, window), which the compiled
     rollout does not use: as static arguments they would recompile it for every speed."""
-    return prep._replace(mesh_period=0.0, measured_time=0.0)
+    return prep._replace(mesh_period=0.0, measured_time=0.0, settle_s=0.0, cycle_s=0.0,
+                         revolution_cycles=None)
 
 
 _ENSEMBLE = eqx.filter_jit(ensemble_dissipation)
@@ -484,22 +554,25 @@ def rerun_cadence(rebuild_every: int) -> int:
 
 def rerun_settings(prep: Prepared) -> dict:
     """The documented re-run after a tripped health flag: twice the pair head-room, half the
-    pair-list cadence (same dt, so the same physics). The batched sweep uses the same two."""
+    pair-list cadence (same dt and settle, so the same physics). The batched sweep uses the
+    same two."""
     return {"extra_capacity": RERUN_EXTRA_CAPACITY,
-            "rebuild_every": rerun_cadence(prep.model.rebuild_every), "dt": float(prep.model.dt)}
+            "rebuild_every": rerun_cadence(prep.model.rebuild_every), "dt": float(prep.model.dt),
+            "settle": float(prep.settle_s)}
 
 
 def run_stencil(spec: DesignSpec, designs, n_slots=None, prep: Prepared | None = None,
-                what="design evaluation"):
+                what="design evaluation", windows: list | None = None):
     """Per-seed totals of each design of a stencil with one slot set and common packings:
     ``(prep, [tot (S,), …])``. A tripped health flag (pair-list overflow, skin violation,
     non-finite energy) re-runs the stencil once with :func:`rerun_settings`; tripping again raises
-    ``FloatingPointError`` naming the flags — never a silently wrong number."""
+    ``FloatingPointError`` naming the flags — never a silently wrong number. ``windows``: a list
+    that receives each design's per-seed cumulative window (S, B) (:func:`window_stationarity`)."""
     prep = prep if prep is not None else prepare(spec, designs, n_slots=n_slots)
     for attempt in (0, 1):
         fn = jitted_ensemble(prep)
         outs = [fn(prep, jnp.asarray(d, float)) for d in designs]
-        bad = np.stack([np.asarray(b) for _, b in outs])
+        bad = np.stack([np.asarray(o[1]) for o in outs])
         try:
             check_bad(bad, what)
         except FloatingPointError:
@@ -507,7 +580,9 @@ def run_stencil(spec: DesignSpec, designs, n_slots=None, prep: Prepared | None =
                 raise
             prep = prepare(spec, designs, n_slots=prep.model.n, **rerun_settings(prep))
             continue
-        return prep, [np.asarray(t) for t, _ in outs]
+        if windows is not None:
+            windows.extend(np.asarray(o[2]) for o in outs if len(o) > 2)
+        return prep, [np.asarray(o[0]) for o in outs]
     raise AssertionError("unreachable")
 
 
@@ -522,10 +597,13 @@ def evaluate_design(spec: DesignSpec, diameter_mm, fill, restitution, friction=N
                     prep: Prepared | None = None) -> Evaluation:
     """Ensemble objective of one design (host side: prepares, runs the vmapped ensemble)."""
     x = (diameter_mm, fill, restitution) + (() if friction is None else (friction,))
-    prep, (tot,) = run_stencil(spec, [x], prep=prep)
+    win = []
+    prep, (tot,) = run_stencil(spec, [x], prep=prep, windows=win)
+    st = window_stationarity(prep, win[0])
     tot = np.asarray(tot)
     n_eff, n_req, capped = counts(prep, diameter_mm, fill)
     mean = float(tot.mean())
     se = float(tot.std(ddof=1) / math.sqrt(len(tot))) if len(tot) > 1 else float("nan")
     return Evaluation(x, float(per_cycle(prep, mean)), float(per_cycle(prep, se)), mean,
-                      tot.tolist(), n_eff, prep.model.n, capped, n_req)
+                      tot.tolist(), n_eff, prep.model.n, capped, n_req, prep.settle_s, st.steady,
+                      st.to_dict())

@@ -112,7 +112,7 @@ def _scale(name):
 
 def mean_objective(prep: Prepared, x, checkpoint: bool = True):
     """Ensemble-mean dissipation per mesh cycle of design ``x`` (pure, differentiable)."""
-    tot, bad = ensemble_dissipation(prep, x, checkpoint)
+    tot, bad, _ = ensemble_dissipation(prep, x, checkpoint)
     return per_cycle(prep, jnp.mean(tot)), (tot, jnp.max(bad))
 
 

@@ -38,6 +38,7 @@ from ._materials import (
 )
 from ._model import Model
 from ._packing import particle_count, random_packing
+from ._steady import cycle_time, per_cycle_series, revolution_cycles, stationarity
 
 MAX_OVERLAP_RATIO = 0.1
 STEPS_PER_CONTACT = 20  # default dt = t_c / 20
@@ -149,7 +150,7 @@ def build(cfg: SimulationConfig, n_particles: int | None = None):
             f"{tc:.3g} s at {v_char:.2g} m/s); the largest safe value is {dt_safe:.3g} s"
         )
     pos = random_packing(n, r, hole_r, depth, seed=cfg.seed)
-    exc = make_excitation(cfg, cfg.settle + cfg.duration)
+    exc = make_excitation(cfg, cfg.settle_horizon + cfg.duration)
     carrier = carrier_params(cfg)
     dt = cfg.dt if cfg.dt is not None else dt_default
     skin = 0.1 * 2 * r
@@ -332,11 +333,43 @@ def _steps_to_chunks(steps: int, m: int, max_blocks: int):
     return n_chunks, per_chunk
 
 
+def _check_start(model: Model, start):
+    """Positions, velocities and spins of a ``start`` bed (a :class:`State` or a mapping with
+    ``pos``, ``vel`` and optionally ``angvel``, m and m/s and rad/s), checked against ``model``."""
+    get = (lambda k: start.get(k)) if isinstance(start, dict) else (lambda k: getattr(start, k, None))
+    pos, vel, angvel = get("pos"), get("vel"), get("angvel")
+    if pos is None or vel is None:
+        raise ValueError("start: expected a State or a mapping with 'pos' and 'vel'")
+    pos = np.asarray(pos, float)
+    shape = (model.n, 3)
+    for name, a in (("pos", pos), ("vel", vel), ("angvel", angvel)):
+        if a is not None and np.shape(a) != shape:
+            raise ValueError(f"start: {name} has shape {np.shape(a)}, this case needs {shape} "
+                             f"({model.n} particles); a bed is shared only between cases with "
+                             "the same diameter, fill and hole")
+    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(vel))):
+        raise ValueError("start: positions or velocities are not finite")
+    cav = model.cavity
+    r = float(model.r_max)
+    rho = np.hypot(pos[:, 0], pos[:, 1])
+    if (np.any(rho > float(cav.radius) - 0.5 * r)
+            or np.any(np.abs(pos[:, 2]) > 0.5 * float(cav.depth) - 0.5 * r)):
+        raise ValueError("start: particles lie outside this case's hole (another hole size?)")
+    return pos, np.asarray(vel, float), None if angvel is None else np.asarray(angvel, float)
+
+
 def simulate(config: SimulationConfig | None = None, *, progress: bool = True, log=None,
              snapshots: int = 0, chunk_steps: int = 20000,
              min_pairs_per_particle: int = 7, capacity_multiplier: float = 1.25,
-             rebuild_every: int | None = None) -> SimulationResult:
-    """Run one damper case: settle the random packing, then measure over ``duration``.
+             rebuild_every: int | None = None, start=None) -> SimulationResult:
+    """Run one damper case: settle the bed, then measure over ``duration``.
+
+    The settle is ``config.settle``: ``"auto"`` runs chunks of about one excitation cycle until
+    the dissipation per cycle over the last ``settle_window`` cycles passes the stationarity
+    test of :mod:`gearpd_jax._steady`, or until ``settle_max`` (reported as
+    ``settle_capped``); a number settles that long. Either way the measured window's per-cycle
+    series is tested too, and the result says ``steady`` (True, False, or None for a window of
+    fewer than 4 cycles); a window that is not steady is also reported on ``log``.
 
     Args:
         config: the case (defaults: :class:`SimulationConfig`).
@@ -352,6 +385,11 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
             from dt and the design impact speed). Cases with equal shapes, dt-independent statics
             and cadence share one compiled program in a session, so a speed sweep at a common
             ``dt`` passes the cadence of its fastest speed; a skin violation still halves it.
+        start: a settled bed to start from instead of the seed's random packing: the ``state``
+            of an earlier result (or a mapping with ``pos``, ``vel``, ``angvel``) of a case with
+            the same particle count and hole. Positions, velocities and spins are taken; contact
+            histories restart from zero and time from 0 (the excitation's start), so the settle
+            (``"auto"`` for a changed speed, load or material) re-equilibrates the bed.
 
     Returns:
         :class:`SimulationResult`; ``summary`` holds energies in J, times in s.
@@ -359,6 +397,9 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
     cfg = config if config is not None else SimulationConfig()
     log = log or (lambda msg: print(f"gearpd: {msg}", file=sys.stderr))
     model, pos, info = build(cfg)
+    vel0 = angvel0 = None
+    if start is not None:
+        pos, vel0, angvel0 = _check_start(model, start)
     model = dataclasses.replace(model, capacity_multiplier=float(capacity_multiplier))
     if rebuild_every is not None:
         if int(rebuild_every) < 1:
@@ -367,33 +408,49 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
     dt = float(model.dt)
     m = model.rebuild_every
     max_blocks = max(1, chunk_steps // m)
-    settle_chunks, bpc = _steps_to_chunks(max(1, round(cfg.settle / dt)), m, max_blocks)
+    cycle = cycle_time(cfg.rpm, cfg.excitation, cfg.sine_freq)
+    rev = revolution_cycles(cfg.rpm, cycle, cfg.frame, cfg.gravity)
+    auto = cfg.auto_settle
+    if auto:
+        # chunks of about one cycle, so the settle ends within a cycle of steady state
+        bpc = min(max_blocks, max(1, round(cycle / dt / m)))
+        settle_chunks = max(1, math.ceil(cfg.settle_max / dt / (bpc * m)))
+    else:
+        settle_chunks, bpc = _steps_to_chunks(max(1, round(cfg.settle / dt)), m, max_blocks)
+        if cfg.settle == 0:
+            settle_chunks = 0
     meas_chunks = max(1, math.ceil(max(1, round(cfg.duration / dt)) / (bpc * m)))
-    if cfg.settle == 0:
-        settle_chunks = 0
     # The run is whole chunks, so it can outlast settle + duration by up to a chunk; a gear table
     # must cover every step (its held end values would freeze the gear for the tail).
     model = cover_excitation(model, cfg, (settle_chunks + meas_chunks) * bpc * m * dt)
     t_wall0 = time.perf_counter()
     extra = [0]
     pairs = allocate_pairs(model, pos, min_per_particle=min_pairs_per_particle)
-    state = _INITIAL_STATE(model, pos, pairs)
+    state = _INITIAL_STATE(model, pos, pairs, vel0)
+    if angvel0 is not None:
+        state = eqx.tree_at(lambda s: s.angvel, state, jnp.asarray(angvel0, model.radius.dtype))
     runner = _Runner(model, bpc, log)
     total_chunks = settle_chunks + meas_chunks
     bar = None
     if progress:
         from tqdm.auto import tqdm  # noqa: PLC0415
 
-        bar = tqdm(total=total_chunks * bpc * m, unit="step", desc="settle" if settle_chunks else "measure",
-                   file=sys.stderr, leave=False)
+        desc = ("settle (until steady)" if auto else "settle") if settle_chunks else "measure"
+        bar = tqdm(total=total_chunks * bpc * m, unit="step", desc=desc, file=sys.stderr,
+                   leave=False)
     recs, snaps = [], []
+    settle_t, settle_d = [], []
+    settle_check = None
     snap_every = max(1, meas_chunks // snapshots) if snapshots else 0
     e0 = None
     run_time = 0.0
     measured_steps = 0
     all_steps = 0
-    for k in range(total_chunks):
-        if k == settle_chunks:
+    k = 0
+    in_settle = settle_chunks > 0
+    meas_left = meas_chunks
+    while in_settle or meas_left > 0:
+        if not in_settle and e0 is None:
             state = eqx.tree_at(lambda s: s.ledger, state, state.ledger.reset_energies())
             kin, rot = energies(runner.model, state)
             e0 = float(kin + rot + state.u_n + state.u_t)
@@ -405,25 +462,70 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
         state, rec = runner.chunk(state, extra)
         jax.block_until_ready(state)
         run_time += time.perf_counter() - t0 - (runner.compile_time - c0)
-        all_steps += runner.blocks * runner.model.rebuild_every
-        if k >= settle_chunks:
-            measured_steps += runner.blocks * runner.model.rebuild_every
-            recs.append(jax.tree.map(np.asarray, rec))
-            if snap_every and (k - settle_chunks) % snap_every == 0:
-                snaps.append((float(state.t), np.asarray(state.pos), np.asarray(state.vel)))
+        steps_now = runner.blocks * runner.model.rebuild_every
+        all_steps += steps_now
+        k += 1
         if bar is not None:
-            bar.update(runner.blocks * runner.model.rebuild_every)
+            bar.update(steps_now)
+        if in_settle:
+            if auto:
+                settle_t.append(np.asarray(rec.t))
+                settle_d.append(np.asarray(rec.dissip_normal + rec.dissip_tangential
+                                           + rec.dissip_rolling))
+                x = per_cycle_series(np.concatenate(settle_t), np.concatenate(settle_d), 0.0, cycle)
+                if len(x) >= cfg.settle_window:
+                    settle_check = stationarity(x[-cfg.settle_window:], period=rev)
+                    if settle_check.steady:
+                        in_settle = False
+                if in_settle and k >= settle_chunks:
+                    in_settle = False
+                if not in_settle and bar is not None:  # the settle's true length is known now
+                    bar.total = k * steps_now + meas_chunks * bpc * m
+                    bar.refresh()
+            elif k >= settle_chunks:
+                in_settle = False
+            continue
+        meas_left -= 1
+        measured_steps += steps_now
+        recs.append(jax.tree.map(np.asarray, rec))
+        if snap_every and (meas_chunks - meas_left - 1) % snap_every == 0:
+            snaps.append((float(state.t), np.asarray(state.pos), np.asarray(state.vel)))
     if bar is not None:
         bar.close()
-    if e0 is None:  # no measured chunk
-        kin, rot = energies(runner.model, state)
-        e0 = float(kin + rot + state.u_n + state.u_t)
-        t_meas0 = float(state.t)
     wall = time.perf_counter() - t_wall0
     summary = _summary(cfg, runner, state, e0, t_meas0, measured_steps, info, wall, run_time, all_steps)
     records = {f.name: np.concatenate([np.asarray(getattr(r, f.name)) for r in recs])
                for f in dataclasses.fields(recs[0])} if recs else {}
+    window = stationarity(per_cycle_series(
+        records["t"], records["dissip_normal"] + records["dissip_tangential"]
+        + records["dissip_rolling"], t_meas0, cycle), period=rev)
+    capped = bool(auto and not (settle_check is not None and settle_check.steady))
+    summary.update(_steady_fields(cfg, t_meas0, cycle, auto, capped, settle_check, window))
+    if capped:
+        log(f"the automatic settle reached its cap settle_max = {cfg.settle_max:g} s without a "
+            f"stationary window ({settle_check.reason if settle_check else 'too few cycles'}); "
+            "measuring anyway")
+    if window.steady is False:
+        log(f"the measured window is not stationary ({window.reason}): the figure may hold "
+            "part of the settling transient; settle longer")
+    elif window.steady is None:
+        log(f"the measured window was not tested for stationarity: {window.reason}")
     return SimulationResult(summary, records, snaps, state, runner.model)
+
+
+def _steady_fields(cfg, t_meas0, cycle, auto, capped, settle_check, window) -> dict:
+    """The result's steady-state fields (see :func:`simulate`)."""
+    out = {
+        "settle_s": t_meas0,
+        "settle_mode": "auto" if auto else "fixed",
+        "steady": window.steady,
+        "cycle_s": cycle,
+        "stationarity": window.to_dict(),
+    }
+    if auto:
+        out["settle_capped"] = capped
+        out["settle_check"] = None if settle_check is None else settle_check.to_dict()
+    return out
 
 
 _EMPTY_A2 = []

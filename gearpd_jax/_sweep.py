@@ -44,7 +44,7 @@ from ._design import (
 COLUMNS = ("rpm", "diameter_mm", "fill", "restitution", "load_class", "excitation", "holes",
            "seeds", "settle_s", "duration_s", "dissipated_J", "dissipated_per_cycle_J",
            "stderr_per_cycle_J", "n_particles", "n_slots", "wall_time_s", "status",
-           "n_requested", "dt_s")
+           "n_requested", "dt_s", "settle_used_s", "steady")
 KEY = ("rpm", "diameter_mm", "fill", "restitution", "load_class", "excitation", "holes", "seeds",
        "settle_s", "duration_s")
 
@@ -57,6 +57,8 @@ def _key(row) -> tuple:
             out.append(str(v))
         elif k in ("load_class", "holes", "seeds"):
             out.append(int(float(v)))
+        elif k == "settle_s" and v == "auto":
+            out.append(v)
         else:
             out.append(round(float(v), 9))
     return tuple(out)
@@ -96,7 +98,8 @@ def _result_row(row, ev, k=None, wall=0.0, dt=""):
     return dict(row, dissipated_J=ev_k.dissipated_J, dissipated_per_cycle_J=ev_k.dissipated_per_cycle_J,
                 stderr_per_cycle_J=ev_k.stderr_per_cycle_J, n_particles=ev_k.n_particles,
                 n_slots=ev_k.n_slots, wall_time_s=wall, status=_status(ev_k),
-                n_requested=getattr(ev_k, "n_requested", ""), dt_s=dt)
+                n_requested=getattr(ev_k, "n_requested", ""), dt_s=dt,
+                settle_used_s=getattr(ev_k, "settle_s", ""), steady=getattr(ev_k, "steady", ""))
 
 
 def _failed_row(row, e, wall, kind="infeasible"):
@@ -115,10 +118,13 @@ def _header(path):
 
 
 def sweep(out_path, rpms, diameters_mm, *, fill=0.6, restitution=0.7, load_class=4,
-          excitation="sine", holes=1, seeds=2, settle=0.005, duration=0.01, config=None,
+          excitation="sine", holes=1, seeds=2, settle="auto", duration=0.01, config=None,
           progress=True, log=None, batch=True, devices=None) -> list[dict]:
     """Run the missing cases of ``rpms × diameters_mm`` and append them to ``out_path``.
 
+    ``settle``: ``"auto"`` (each diameter's batch settles as long as the longest pilot over the
+    sweep's speeds asks, :func:`gearpd_jax._design.pilot_settle`; the row's ``settle_used_s``)
+    or a time in s;
     ``batch``: evaluate each diameter's missing speeds as one batch (see the module text);
     ``devices``: the devices the batch is sharded over (None: all).
     Returns the rows computed in this call. Raises ``ValueError`` naming the argument on bad

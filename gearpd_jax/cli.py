@@ -13,6 +13,8 @@ import json
 import os
 import sys
 
+from ._config import settle_arg
+
 _SIM_OPTIONS = [
     # (flag, config key, type, help)
     ("--diameter-mm", "diameter_mm", float, "particle diameter, mm (default 3)"),
@@ -35,7 +37,11 @@ _SIM_OPTIONS = [
     ("--hole-depth-mm", "hole_depth_mm", float, "hole depth between the cover plates, mm (default 30)"),
     ("--hole-radius-mm", "hole_radius_mm", float, "pitch radius of the hole centre, mm (default 30)"),
     ("--duration", "duration", float, "measured time after settling, s (default 0.02)"),
-    ("--settle", "settle", float, "settling time before measuring, s (default 0.01)"),
+    ("--settle", "settle", None, "auto (default: settle until the dissipation per cycle is "
+     "stationary, see --settle-window and --settle-max) or a settling time, s"),
+    ("--settle-max", "settle_max", float, "cap of the automatic settle, s (default 0.2)"),
+    ("--settle-window", "settle_window", int,
+     "cycles of the excitation the automatic settle tests for stationarity, ≥ 4 (default 8)"),
     ("--youngs-modulus", "youngs_modulus", float, "particle Young's modulus, Pa (default 206e9)"),
     ("--dt", "dt", float, "time step, s (default: contact time / 20, capped by 0.3 Rayleigh times)"),
     ("--seed", "seed", int, "seed of the random initial packing (default 0)"),
@@ -57,7 +63,7 @@ def _add_simulate(sub):
         "(or, with --json, the result object).",
     )
     for flag, key, typ, hlp in _SIM_OPTIONS:
-        p.add_argument(flag, dest=key, type=typ, default=None, help=hlp)
+        p.add_argument(flag, dest=key, type=typ or settle_arg, default=None, help=hlp)
     p.add_argument("--carrier", dest="carrier", action="store_true", default=None,
                    help="put the hole on the paper's equivalent carrier (Eq. 2) and report the "
                    "damping effect De (Eq. 17)")
@@ -101,6 +107,12 @@ def _print_summary(s: dict, file=sys.stdout):
     ]
     if s.get("dissipated_per_cycle_J") is not None:
         lines.append(f"  per mesh cycle {s['dissipated_per_cycle_J']:.4e} J")
+    if "settle_s" in s:
+        how = "until steady" if s["settle_mode"] == "auto" and not s.get("settle_capped") else (
+            "capped by --settle-max" if s["settle_mode"] == "auto" else "fixed")
+        verdict = {True: "stationary", False: "NOT stationary", None: "too short to test"}[s["steady"]]
+        lines.append(f"  settled {s['settle_s']:.4g} s ({how}); measured window {verdict} "
+                     f"({s['stationarity']['reason']})")
     lines += [
         f"  work input  {s['work_input_J']:.4e} J; energy balance error "
         f"{100 * s['energy_balance_rel_error']:.3f} % of the dissipation",

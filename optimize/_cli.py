@@ -9,6 +9,8 @@ import os
 import sys
 import time
 
+from gearpd_jax._config import settle_arg
+
 VARY = ("diameter", "fill", "restitution", "friction")
 
 
@@ -82,7 +84,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, default=4, 
                    help="ensemble size (packings; default 4, `gearpd sweep` uses 2)")
     p.add_argument("--holes", type=int, default=1, help="1 or the gear's 8 holes")
-    p.add_argument("--settle", type=float, default=0.005, help="settling time, s (default 0.005)")
+    p.add_argument("--settle", type=settle_arg, default="auto",
+                   help="auto (default: the settle a pilot run of the centre design needs to "
+                        "reach a stationary dissipation per cycle, shared by its stencil) or a "
+                        "settling time, s")
     p.add_argument("--duration", type=float, default=0.01, help="measurement window, s (default 0.01)")
     p.add_argument("--excitation", default=None, help="gear (default), sine or none")
     p.add_argument("--hole-depth-mm", type=float, default=None, help="hole depth (default 30 mm)")

@@ -100,7 +100,7 @@ def test_ensemble_objective_continuous_in_fill_across_an_integer():
     fn = D.jitted_ensemble(prep)
     vals = []
     for x in designs:
-        tot, bad = fn(prep, jnp.asarray(x))
+        tot, bad, _ = fn(prep, jnp.asarray(x))
         assert not bool(np.any(bad))
         vals.append(np.asarray(tot))
     assert np.all(vals[0] > 0)
@@ -124,7 +124,7 @@ def test_a_tripped_stencil_is_rerun_once_then_raises_naming_the_flag(monkeypatch
     def fake_prepare(spec, designs, n_slots=None, **kw):
         calls.append(kw)
         model = types.SimpleNamespace(rebuild_every=kw.get("rebuild_every") or 40, dt=1e-7, n=12)
-        return types.SimpleNamespace(model=model, attempt=len(calls))
+        return types.SimpleNamespace(model=model, attempt=len(calls), settle_s=0.004)
 
     def fake_jit(prep):
         def fn(p, x):  # first preparation: member 1 tripped the skin check
@@ -137,6 +137,7 @@ def test_a_tripped_stencil_is_rerun_once_then_raises_naming_the_flag(monkeypatch
     monkeypatch.setattr(D, "jitted_ensemble", fake_jit)
     prep, out = D.run_stencil(None, [(4.0, 0.6, 0.7)])
     assert [c.get("rebuild_every") for c in calls] == [None, 20] and calls[1]["extra_capacity"] == 8
+    assert calls[1]["settle"] == 0.004  # the re-run keeps the first preparation's settle
     assert prep.attempt == 2 and np.allclose(out[0], [1.0, 2.0])
     fake_jit.always = True
     calls.clear()
