@@ -2,15 +2,17 @@
 
 Diameters 1–9 mm × load classes 1–7 at 600 rpm, and × 200–1200 rpm at load class 4, with the
 library's default sweep ensemble (``gearpd sweep`` defaults: 2 seeds, 1 hole, ψ 0.6, e 0.7,
-5 ms settling + 10 ms measured, gear excitation, 15 × 30 mm hole): 108 cases. It runs
+gear excitation, 15 × 30 mm hole; ``--settle auto``: each diameter's batch settles as long as the
+longest pilot run over its speeds needs to reach a stationary dissipation per cycle, and every
+row records that settle and its window's stationarity test), ``--duration`` measured: 108 cases. It runs
 ``gearpd_jax._sweep.sweep`` (what ``gearpd sweep`` runs) for the speed sweep at class 4 and for
 classes 1–3, 5–7 at 600 rpm (600 rpm at class 4 is in the speed sweep), with the batch sharded
 over ``--devices`` host devices (``XLA_FLAGS=--xla_force_host_platform_device_count``; one per
 core), and writes the CSVs and ``benchmarks/results/study.json`` (wall time per part, total).
 Resumable (the CSVs are): a rerun computes only what is missing.
 
-    python benchmarks/study.py [--devices 2] [--out-dir benchmarks/results/study]
-                               [--seeds 2] [--settle 0.005] [--duration 0.01] [--diameters-mm 1:9:1]
+    python benchmarks/study.py [--devices 2] [--out-dir DIR] [--json FILE]
+                               [--seeds 2] [--settle auto] [--duration 0.1] [--diameters-mm 1:9:1]
 """
 
 from __future__ import annotations
@@ -23,15 +25,24 @@ import sys
 import time
 
 
+def settle_arg(text):
+    """``auto`` or seconds (gearpd_jax is imported only after XLA_FLAGS is set)."""
+    return text if text == "auto" else float(text)
+
+
 def main():
     here = os.path.dirname(os.path.abspath(__file__))
+    day = time.strftime("%Y-%m-%d")
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--devices", type=int, default=os.cpu_count() or 1,
                     help="host devices to shard each batch over (default: one per core)")
-    ap.add_argument("--out-dir", default=os.path.join(here, "results", "study"))
+    ap.add_argument("--out-dir", default=os.path.join(here, "results", f"study_steady_{day}"))
+    ap.add_argument("--json", default=os.path.join(here, "results", f"study_steady_{day}.json"),
+                    help="timings file")
     ap.add_argument("--seeds", type=int, default=2)
-    ap.add_argument("--settle", type=float, default=0.005)
-    ap.add_argument("--duration", type=float, default=0.01)
+    ap.add_argument("--settle", type=settle_arg, default="auto")
+    ap.add_argument("--duration", type=float, default=0.1,
+                    help="measured window, s (default 0.1: one revolution at 600 rpm)")
     ap.add_argument("--diameters-mm", default="1:9:1")
     ap.add_argument("--load-classes", default="1,2,3,5,6,7")
     ap.add_argument("--rpms", default="200:1200:200")
@@ -66,7 +77,7 @@ def main():
     total = time.perf_counter() - t_start
     out = {"meta": meta, "parts": timings, "total_wall_s": total,
            "cases": sum(t["cases"] for t in timings)}
-    with open(os.path.join(here, "results", "study.json"), "w") as fh:
+    with open(a.json, "w") as fh:
         json.dump(out, fh, indent=2)
     print(f"study: {out['cases']} cases in {total / 60:.1f} min wall "
           f"({len(jax.devices())} devices)", file=sys.stderr)

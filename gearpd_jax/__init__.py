@@ -136,5 +136,10 @@ from ._simulate import (  # noqa: E402
     shared_step as shared_step,
     simulate as simulate,
 )
+from ._steady import (  # noqa: E402
+    Stationarity as Stationarity,
+    per_cycle_series as per_cycle_series,
+    stationarity as stationarity,
+)
 
 __version__ = "0.1.0"

@@ -51,7 +51,11 @@ class SimulationConfig:
             ``settle_max`` s) or a fixed settling time, s (its measured window is checked by
             the same test).
         settle_max: the cap of the automatic settle, s (reaching it is reported, never silent).
-        settle_window: cycles of the excitation the automatic settle tests (at least 4).
+        settle_window: cycles of the excitation the automatic settle tests (at least 4; the
+            default 24 is one revolution of the 24-tooth gear under the mesh excitation, the
+            period of gravity's swing, which the test removes from such a window; a shorter
+            window cannot tell a bed that still locks in, losing 10–40 % per revolution, from
+            that swing: docs/steady_state.md).
         dt: time step, s (None: from the Hertz contact and Rayleigh times).
         seed: packing seed. precision: 64 or 32 (bits).
         law: ``hertz`` or ``linear`` (the paper's Eq. 5).
@@ -84,10 +88,10 @@ class SimulationConfig:
     hole_depth_mm: float = 30.0
     hole_radius_mm: float = 30.0
     hole_angle_deg: float = 0.0
-    duration: float = 0.02
+    duration: float = 0.1
     settle: float | str = "auto"
-    settle_max: float = 0.2
-    settle_window: int = 8
+    settle_max: float = 0.5
+    settle_window: int = 24
     dt: float | None = None
     seed: int = 0
     precision: int = 64

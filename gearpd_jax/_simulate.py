@@ -83,6 +83,7 @@ def time_step_bounds(cfg: SimulationConfig, v_char: float) -> tuple[float, float
 
 
 MAX_REBUILD_EVERY = 100  # the longest pair-list cadence build() picks, steps
+TABLE_MARGIN_STEPS = 25000  # steps a gear table covers beyond settle + duration (> a chunk)
 
 
 def make_excitation(cfg: SimulationConfig, t_end: float) -> AbstractExcitation:
@@ -150,9 +151,11 @@ def build(cfg: SimulationConfig, n_particles: int | None = None):
             f"{tc:.3g} s at {v_char:.2g} m/s); the largest safe value is {dt_safe:.3g} s"
         )
     pos = random_packing(n, r, hole_r, depth, seed=cfg.seed)
-    exc = make_excitation(cfg, cfg.settle_horizon + cfg.duration)
     carrier = carrier_params(cfg)
     dt = cfg.dt if cfg.dt is not None else dt_default
+    # A run is whole chunks: cover a default chunk more, so that simulate's rounding up does not
+    # solve the gear's torsional model a second time (cover_excitation).
+    exc = make_excitation(cfg, cfg.settle_horizon + cfg.duration + TABLE_MARGIN_STEPS * dt)
     skin = 0.1 * 2 * r
     # Cadence: a particle at 2 v_char covers at most a quarter of the skin between rebuilds.
     rebuild_every = int(max(1, min(MAX_REBUILD_EVERY, skin / (4.0 * 2.0 * v_char * dt))))
@@ -477,6 +480,10 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
                     settle_check = stationarity(x[-cfg.settle_window:], period=rev)
                     if settle_check.steady:
                         in_settle = False
+                if bar is not None and len(x):
+                    bar.set_postfix_str(f"{len(x)} cycles, last {x[-1]:.2e} J"
+                                        + ("" if settle_check is None else
+                                           f", {'steady' if settle_check.steady else 'not yet steady'}"))
                 if in_settle and k >= settle_chunks:
                     in_settle = False
                 if not in_settle and bar is not None:  # the settle's true length is known now

@@ -36,12 +36,13 @@ _SIM_OPTIONS = [
     ("--hole-diameter-mm", "hole_diameter_mm", float, "hole diameter, mm (default 15)"),
     ("--hole-depth-mm", "hole_depth_mm", float, "hole depth between the cover plates, mm (default 30)"),
     ("--hole-radius-mm", "hole_radius_mm", float, "pitch radius of the hole centre, mm (default 30)"),
-    ("--duration", "duration", float, "measured time after settling, s (default 0.02)"),
+    ("--duration", "duration", float, "measured time after settling, s (default 0.1: one revolution at 600 rpm)"),
     ("--settle", "settle", None, "auto (default: settle until the dissipation per cycle is "
      "stationary, see --settle-window and --settle-max) or a settling time, s"),
-    ("--settle-max", "settle_max", float, "cap of the automatic settle, s (default 0.2)"),
+    ("--settle-max", "settle_max", float, "cap of the automatic settle, s (default 0.5)"),
     ("--settle-window", "settle_window", int,
-     "cycles of the excitation the automatic settle tests for stationarity, ≥ 4 (default 8)"),
+     "cycles of the excitation the automatic settle tests for stationarity, ≥ 4 (default 24: "
+     "one gear revolution under the mesh excitation)"),
     ("--youngs-modulus", "youngs_modulus", float, "particle Young's modulus, Pa (default 206e9)"),
     ("--dt", "dt", float, "time step, s (default: contact time / 20, capped by 0.3 Rayleigh times)"),
     ("--seed", "seed", int, "seed of the random initial packing (default 0)"),

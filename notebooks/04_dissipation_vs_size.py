@@ -31,13 +31,15 @@
 # sweep`, docs/results.md §4b), the gear-mesh excitation (`xiao2016` preset) at load class 4 and
 # 600 rpm with 4 seeds (Figs. 16–17 and the split), load classes 1–7 at 600 rpm and 200–1200 rpm
 # at class 4 with seeds 0 and 1 (Figs. 18–19; two seeds is the ensemble `gearpd sweep` uses by
-# default), 20 ms settling, two mesh periods measured: 130 cases (seed 3 cannot pack ten 5 mm
+# default), settled until stationary (`settle="auto"`, docs/steady_state.md), one revolution
+# (24 mesh periods) measured: 130 cases (seed 3 cannot pack ten 5 mm
 # spheres: skipped, printed). The cases run through `gp.run_cases`, which appends each summary to
 # a JSON-lines file and resumes from it. Parts of it: `GEARPD_DIAMETERS_MM="2,3"`,
 # `GEARPD_SEED_LIST="0,2"` (one process per seed list on a multi-core machine),
 # `GEARPD_ROWS_OUT=rows.jsonl` (the rows file, default none); `GEARPD_ROWS_IN="dir/*.jsonl"`
 # draws such files without simulating (the recorded run: `benchmarks/results/dissipation/`).
-# Measured run time: `docs/results.md` §4.
+# Measured run time: `docs/results.md` §4 (for the earlier 20 ms settle and two-period window:
+# the full setting has not been run at steady state yet).
 
 # %%
 import os
@@ -78,7 +80,7 @@ else:  # GEARPD_DIAMETERS_MM="2,3", GEARPD_SEED_LIST="0,2": a part of the full s
     SPEED_DIAMETERS = DIAMETERS
     EXTRA_SEEDS = tuple(s for s in SEEDS if s in (0, 1))  # Figs. 18–19: seeds 0 and 1
     common = {"hole_depth_mm": 10.0, "excitation": "gear", "gear_preset": "xiao2016", "load_class": 4,
-                  "settle": 0.02, "carrier": True}
+                  "settle": "auto", "carrier": True}
 
 
 def mesh_period(rpm):
@@ -90,7 +92,7 @@ def config(d, rpm, seed, **kw):
     if c["excitation"] == "sine":
         c["sine_freq"] = 24 * rpm / 60.0  # the mesh frequency of the 24-tooth gear
     if not QUICK:
-        c.setdefault("duration", 2 * mesh_period(rpm))
+        c.setdefault("duration", 24 * mesh_period(rpm))  # one revolution
     return gp.SimulationConfig(**c)
 
 

@@ -23,15 +23,16 @@
 # at the mesh frequency, 2 ms settling, a 2 ms window) with the same time steps and cadences, so
 # in one session (the test suite) they reuse notebook 4's compiled programs. **Full setting**
 # (`python notebooks/06_damping_effect.py`): diameters 1–5 mm (ψ = 0.6 of larger spheres does not
-# fit a 10 mm deep hole), 200–1200 rpm, the gear-mesh excitation (`xiao2016`, load class 4), 20 ms
-# settling, ten mesh periods measured (the carrier's natural period is 0.1–0.2 s, so De needs long
+# fit a 10 mm deep hole), 200–1200 rpm, the gear-mesh excitation (`xiao2016`, load class 4),
+# settled until stationary (`settle="auto"`, docs/steady_state.md), ten mesh periods measured (the carrier's natural period is 0.1–0.2 s, so De needs long
 # windows), 4 seeds: 120 cases. Parts of it: `GEARPD_DIAMETERS_MM="2,3,4,5"`, `GEARPD_SEEDS=2`
 # (seeds 0…n−1) or `GEARPD_SEED_LIST="1"` (one process per seed on a multi-core machine),
 # `GEARPD_ROWS_OUT=rows.jsonl` (`gp.run_cases`' rows file: each case's summary appended as it
 # finishes; a rerun resumes from it); `GEARPD_ROWS_IN="dir/*.json*"` draws such files without
 # simulating (the recorded run: `benchmarks/results/damping/`). The same cases from the command
 # line: `gearpd cases` (docs/results.md §6). Measured with the
-# native kernel on the 2-core machine, two processes at a time (`docs/results.md` §6): 1 mm
+# native kernel on the 2-core machine, two processes at a time (`docs/results.md` §6; with the
+# earlier 20 ms settle — not yet re-run at steady state): 1 mm
 # 12.7–13.7 min per seed, 2–5 mm 3.5–6.5 min per seed — ≈ 70 min of one core for the whole
 # setting. Seed 3's packing cannot place ten 5 mm spheres: those cases are skipped (printed).
 
@@ -69,7 +70,7 @@ else:  # GEARPD_DIAMETERS_MM="2,3,4,5", GEARPD_SEEDS=2: a part of the full setti
     if os.environ.get("GEARPD_SEED_LIST"):  # e.g. "1": one process per seed on a multi-core machine
         SEEDS = tuple(int(v) for v in os.environ["GEARPD_SEED_LIST"].split(","))
     common = {"hole_depth_mm": 10.0, "excitation": "gear", "gear_preset": "xiao2016", "load_class": 4,
-                  "settle": 0.02, "carrier": True}
+                  "settle": "auto", "carrier": True}
     PAIRS = 7
 
 

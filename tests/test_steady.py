@@ -151,3 +151,39 @@ def test_design_path_auto_settle_is_the_pilots_and_its_window_is_tested():
     # settled bed's dissipation
     assert fixed.steady is False
     assert fixed.dissipated_per_cycle_J > 1.5 * ev.dissipated_per_cycle_J
+
+
+def test_shared_settled_bed_gives_the_long_settles_mean():
+    """A bed settled at 400 rpm starts the 600 rpm case (its own automatic settle after it):
+    the ensemble mean matches independent long settles from the packings within 2 s.e."""
+    seeds = range(4)
+    base = dict(FAST, duration=0.012)
+    long = gp.run_cases([gp.SimulationConfig(**base, seed=s, settle=0.08) for s in seeds],
+                        progress=False)
+    pairs = [gp.SimulationConfig(**base, seed=s, rpm=r) for s in seeds for r in (400.0, 600.0)]
+    rows = gp.run_cases(pairs, progress=False, share_settle=True)
+    shared = [r for r in rows if r["rpm"] == 600.0]
+    assert [r["start"] for r in shared] == [f"3 mm, 400 rpm, seed {s}" for s in seeds]
+    assert all(r["start"] == "packing" for r in rows if r["rpm"] == 400.0)
+
+    def mean_se(rs):
+        x = np.array([r["dissipated_per_cycle_J"] for r in rs])
+        return x.mean(), x.std(ddof=1) / math.sqrt(len(x))
+
+    (m1, s1), (m2, s2) = mean_se(long), mean_se(shared)
+    assert abs(m1 - m2) <= 2 * math.hypot(s1, s2)
+    assert all(r["settle_mode"] == "auto" and not r["settle_capped"] for r in shared)
+
+
+def test_a_start_bed_of_another_case_is_refused_naming_start():
+    cfg = gp.SimulationConfig(**FAST, settle=0.0, duration=0.001)
+    model, pos, _ = gp.build(cfg)
+    vel = np.zeros_like(pos)
+    with pytest.raises(ValueError, match="^start: pos has shape"):
+        gp.simulate(cfg, start={"pos": pos[:-1], "vel": vel[:-1]}, progress=False)
+    with pytest.raises(ValueError, match="^start: .*outside this case's hole"):
+        gp.simulate(cfg, start={"pos": pos * 3.0, "vel": vel}, progress=False)
+    with pytest.raises(ValueError, match="^start: expected"):
+        gp.simulate(cfg, start={"pos": pos}, progress=False)
+    with pytest.raises(ValueError, match="^start: .*not finite"):
+        gp.simulate(cfg, start={"pos": pos, "vel": vel * np.nan}, progress=False)
