@@ -460,6 +460,7 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
             t_meas0 = float(state.t)
             if bar is not None:
                 bar.set_description("measure")
+                bar.set_postfix_str(f"settled {t_meas0:.3g} s" if settle_chunks else "")
         c0 = runner.compile_time
         t0 = time.perf_counter()
         state, rec = runner.chunk(state, extra)
