@@ -13,9 +13,8 @@ consecutive excitation cycles, ``x_1 … x_n`` (J), and accepts the series when 
    ``|b| ≤ z·se(b)``.
 
 Both are taken on ``ln(x + 10⁻³ x̄)`` (a settling transient decays multiplicatively, and on the
-linear scale its own first large values inflate the s.e. that is meant to judge it: a window
-7e-5 → 8e-7 J per cycle passed the linear test; the offset gives a cycle of zero dissipation, a
-bed in free fall, a logarithm), and on ``x`` itself when the mean is not positive.
+linear scale its own first large values inflate the s.e. that is meant to judge it; the offset
+gives a cycle of zero dissipation, a bed in free fall, a logarithm), and on ``x`` itself when the mean is not positive.
 
 ``z = 2`` (about 95 % of stationary, uncorrelated series pass each test; a positively correlated
 series is rejected more often, which errs on the side of settling longer). Differences below
