@@ -55,7 +55,7 @@ STUDY = dict(diameters_mm=(1, 2, 3, 4, 5, 6, 7, 8, 9), load_classes=(1, 2, 3, 4,
              rpms=(200, 400, 600, 800, 1000, 1200), lc_rpm=4, fill=0.6, hole_depth_mm=30.0,
              seeds=2, holes=1, settle_s=0.005, duration_s=0.01, excitation="gear")
 STUDY_PROBES = (1.0, 2.0, 3.0, 5.0)  # diameters (mm) at which the peer's rate is measured
-# (6–8 mm: the library's random_packing, used by build(), cannot place them; the sweep's nested packing can)
+# (8–9 mm: ψ 0.6 of them does not fit the 15 mm bore, at most 6 / 4 spheres; docs/design.md)
 
 
 # ----------------------------------------------------------------------------------------------

@@ -9,6 +9,23 @@ The initial packing draws N sites at random from a randomly shifted FCC lattice 
 ``2 r (1 + gap)`` that fits inside the hole, and jitters each within its gap, so particles never
 overlap and the layout is reproducible from the seed. The bed is then settled by the body forces
 (the ``settle`` phase of a simulation) before anything is measured.
+
+A lattice cut by a cylinder wastes the space along the walls, so it holds far fewer large
+spheres than fit (5 mm spheres in a 15 × 10 mm hole, 6–7 mm spheres in a 15 × 30 mm hole). When
+the richest lattice has fewer than N sites, the packing is grown instead (:func:`_grow`,
+geometric, numpy only): from that lattice's sites, spheres are inserted at the emptiest of
+random candidate points, a few at a time, and the overlaps are removed by minimising the overlap
+energy ½Σ(2r(1+ε) − d)²₊ with FIRE, the centres projected inside the walls; a jammed insertion
+is shaken (random displacements of decreasing size) and relaxed again, and the growth stops
+after a few insertions that fail. The growth has its own random stream of the seed and does not
+depend on N (it stops at the first packing of N or more, of which N spheres are drawn), so
+:func:`densest_count`, the end of the same growth, is the count the ``fill`` error reports when
+N does not fit. For N ≤ 32 the single-start overlap removal (:func:`_relax_fill`) is tried
+first and kept when valid, so the small beds it places stay as they are. Every fallback packing
+has all pairs at least 2r apart and all centres inside the walls; it is denser and more ordered
+than a settled bed, which the ``settle`` phase corrects. A narrow hole bounds the count: with
+2(R − r) < 2r, sorted centres are at least √((2r)² − 4(R − r)²) apart along z, so ψ 0.6 of
+8 mm (7) and 9 mm (5) spheres in the 15 × 30 mm hole do not fit (at most 6 and 4; both reached).
 """
 
 from __future__ import annotations
@@ -67,16 +84,241 @@ def _relax_fill(n, radius, hole_radius, hole_depth, spacing, rng, iters=5000):
     return p
 
 
+#: Up to this many spheres the fallback tries :func:`_relax_fill` first (one random start pushed
+#: apart, then jittered like lattice sites) and keeps its packing when it is valid, so the small
+#: beds it places stay as they are; its failures are cheap only for few spheres.
+_SMALL = 32
+
+
+def _small_fill(n, radius, hole_radius, hole_depth, gap, rng):
+    """:func:`_relax_fill`'s packing, jittered and clipped like lattice sites; None unless it
+    has every pair ≥ 2r apart and every centre inside the walls."""
+    if hole_radius < radius or hole_depth < 2 * radius:
+        return None
+    relaxed = _relax_fill(n, radius, hole_radius, hole_depth, 2 * radius * 1.002, rng)
+    if np.min(np.linalg.norm(relaxed[:, None] - relaxed[None], axis=-1) + 1e9 * np.eye(n)) < 2 * radius:
+        return None
+    pts = relaxed[rng.choice(n, size=n, replace=False)]
+    pts = pts + rng.uniform(-1.0, 1.0, pts.shape) * (0.45 * gap * radius)
+    rho = np.hypot(pts[:, 0], pts[:, 1])
+    lim = hole_radius - radius
+    pts[:, :2] *= np.where(rho > lim, lim / np.maximum(rho, 1e-300), 1.0)[:, None]
+    pts[:, 2] = np.clip(pts[:, 2], -(hole_depth / 2 - radius), hole_depth / 2 - radius)
+    pts = _inside(pts, radius, hole_radius, hole_depth)
+    ok = np.min(np.linalg.norm(pts[:, None] - pts[None], axis=-1) + 1e9 * np.eye(n)) >= 2 * radius
+    return pts if ok else None
+
+
+#: Target separation of the growth, in diameters (1 + _EPS), and the overlap it accepts: accepted
+#: packings have every distance ≥ (1 + _EPS − _TOL) · 2r.
+_EPS, _TOL = 1e-3, 5e-4
+_SKIN = 0.3  # pair-list skin, diameters
+_SHAKE = (0.3, 0.15, 0.05)  # displacement scales (diameters) that unjam a failed insertion
+_FAILS = 4  # single insertions that fail (after shaking) before the growth stops
+_OFFSETS = np.array([(i, j, k) for i in (-1, 0, 1) for j in (-1, 0, 1) for k in (-1, 0, 1)
+                     if (i, j, k) > (0, 0, 0)], dtype=np.int64)  # 13 half-space neighbour cells
+
+
+def _pairs(p, cut):
+    """Index pairs (i < j) closer than ``cut``: all pairs for a few hundred points, else a cell list."""
+    n = len(p)
+    if n <= 400:
+        i, j = np.triu_indices(n, 1)
+    else:
+        idx = np.floor((p - p.min(0)) / cut).astype(np.int64)
+        dims = idx.max(0) + 1
+        key = (idx[:, 0] * dims[1] + idx[:, 1]) * dims[2] + idx[:, 2]
+        order = np.argsort(key, kind="stable")
+        cells = np.arange(int(np.prod(dims)))
+        start = np.searchsorted(key[order], cells)
+        count = np.searchsorted(key[order], cells, side="right") - start
+
+        def gather(nk, ok):
+            c = np.where(ok, count[np.where(ok, nk, 0)], 0)
+            rep = np.repeat(np.arange(n), c)
+            loc = np.arange(len(rep)) - np.repeat(np.cumsum(c) - c, c)
+            return rep, order[np.repeat(start[np.where(ok, nk, 0)], c) + loc]
+
+        i0, j0 = gather(key, np.ones(n, bool))
+        keep = i0 < j0
+        ii, jj = [i0[keep]], [j0[keep]]
+        for off in _OFFSETS:
+            nb = idx + off
+            a, b = gather((nb[:, 0] * dims[1] + nb[:, 1]) * dims[2] + nb[:, 2],
+                          np.all((nb >= 0) & (nb < dims), 1))
+            ii.append(a)
+            jj.append(b)
+        i, j = np.concatenate(ii), np.concatenate(jj)
+    close = np.sum((p[i] - p[j]) ** 2, 1) < cut * cut
+    return i[close], j[close]
+
+
+def _project(p, rmax, zmax):
+    """Centres back inside the walls (in place)."""
+    rho = np.hypot(p[:, 0], p[:, 1])
+    p[:, :2] *= np.where(rho > rmax, rmax / np.maximum(rho, 1e-300), 1.0)[:, None]
+    np.clip(p[:, 2], -zmax, zmax, out=p[:, 2])
+    return p
+
+
+def _relax(p, rmax, zmax, steps=4000):
+    """FIRE descent of ½Σ(1 + _EPS − d)²₊ over the pairs (lengths in diameters), the centres
+    projected inside the walls after each step. Stops when the largest overlap is ≤ _TOL, or
+    when it has not shrunk by 10 % in 200 steps (jammed). Returns (positions, largest overlap)."""
+    n = len(p)
+    s = 1.0 + _EPS
+    p = p.copy()
+    v = np.zeros_like(p)
+    dt, alpha, n_pos = 0.1, 0.1, 0
+    ref = p.copy()
+    i, j = _pairs(p, s + _SKIN)
+    worst, check = np.inf, np.inf
+    for it in range(steps):
+        if np.max(np.sum((p - ref) ** 2, 1), initial=0.0) > (0.5 * _SKIN) ** 2:
+            ref = p.copy()
+            i, j = _pairs(p, s + _SKIN)
+        d = p[i] - p[j]
+        r = np.sqrt(np.sum(d * d, 1))
+        ov = s - r
+        m = ov > 0
+        worst = ov[m].max(initial=0.0)
+        if worst <= _TOL:
+            break
+        if it % 200 == 199:
+            if worst > 0.9 * check:
+                break
+            check = worst
+        fp = d[m] * (ov[m] / np.maximum(r[m], 1e-12))[:, None]
+        f = np.stack([np.bincount(i[m], fp[:, k], n) - np.bincount(j[m], fp[:, k], n)
+                      for k in range(3)], 1)
+        if np.sum(f * v) > 0:
+            v = (1 - alpha) * v + alpha * np.sqrt(np.sum(v * v) / max(np.sum(f * f), 1e-300)) * f
+            n_pos += 1
+            if n_pos > 5:
+                dt, alpha = min(1.1 * dt, 0.5), 0.99 * alpha
+        else:
+            v[:] = 0.0
+            dt, alpha, n_pos = 0.5 * dt, 0.1, 0
+        v += dt * f
+        p += dt * v
+        _project(p, rmax, zmax)
+    return p, worst
+
+
+def _emptiest(p, m, rmax, zmax, rng, candidates=1024):
+    """``m`` insertion points: of random points in the hole, greedily the farthest from the rest."""
+    rr = rmax * np.sqrt(rng.uniform(size=candidates))
+    ph = rng.uniform(0.0, 2 * np.pi, candidates)
+    c = np.stack([rr * np.cos(ph), rr * np.sin(ph), rng.uniform(-zmax, zmax, candidates)], 1)
+    far = np.full(candidates, np.inf)
+    for k in range(0, len(p), 256):
+        far = np.minimum(far, np.min(np.sum((c[:, None] - p[None, k:k + 256]) ** 2, -1), 1))
+    out = np.empty((m, 3))
+    for k in range(m):
+        out[k] = c[int(np.argmax(far))]
+        far = np.minimum(far, np.sum((c - out[k]) ** 2, 1))
+    return out
+
+
+def _grow(sites, n, radius, hole_radius, hole_depth, rng):
+    """Grow a packing from ``sites`` (m; non-overlapping) until it holds ``n`` spheres (``None``:
+    until it jams). Returns the last packing reached (k, 3), m: k ≥ n unless it jammed first.
+
+    Each round inserts ``k // 8`` spheres (at least one) at the emptiest candidate points and
+    relaxes; a failed round is retried with half as many, a failed single insertion is shaken
+    and relaxed again at each of the _SHAKE scales, and _FAILS failed single insertions end the
+    growth. Nothing depends on ``n`` but where it stops."""
+    diam = 2.0 * radius
+    rmax, zmax = (hole_radius - radius) / diam, (hole_depth / 2 - radius) / diam
+    if rmax < 0 or zmax < 0:
+        return np.empty((0, 3))
+    p = np.empty((0, 3)) if sites is None else np.asarray(sites, float).reshape(-1, 3) / diam
+    step = max(1, len(p) // 8)
+    fails = 0
+    while n is None or len(p) < n:
+        q, worst = _relax(np.concatenate([p, _emptiest(p, step, rmax, zmax, rng)]), rmax, zmax)
+        if worst > _TOL and step > 1:
+            step = max(1, step // 2)
+            continue
+        for sig in _SHAKE if worst > _TOL else ():
+            q, worst = _relax(_project(q + rng.normal(0.0, sig, q.shape), rmax, zmax), rmax, zmax)
+            if worst <= _TOL:
+                break
+        if worst <= _TOL:
+            p = q
+            if fails == 0:
+                step = max(1, len(p) // 8)
+            continue
+        fails += 1
+        if fails >= _FAILS:
+            break
+    return _inside(p * diam, radius, hole_radius, hole_depth)
+
+
+def _inside(p, radius, hole_radius, hole_depth):
+    """Centres (m) beyond a wall by rounding moved just inside it (others untouched)."""
+    p = np.array(p, float)
+    lim = hole_radius - radius
+    rho = np.hypot(p[:, 0], p[:, 1])
+    p[:, :2] *= np.where(rho > lim, lim * (1.0 - 1e-12) / np.maximum(rho, 1e-300), 1.0)[:, None]
+    np.clip(p[:, 2], -(hole_depth / 2 - radius), hole_depth / 2 - radius, out=p[:, 2])
+    return p
+
+
+def densest_count(radius: float, hole_radius: float, hole_depth: float, seed: int = 0,
+                  gap: float = 0.02, tries: int = 16) -> int:
+    """Most spheres :func:`random_packing` places for ``seed``: the richest of ``tries``
+    lattices, grown until it jams (the packing its fallback grows; cached)."""
+    key = _key(radius, hole_radius, hole_depth, seed, gap, tries)
+    if key in _JAMMED:
+        return _JAMMED[key]
+    sites = _richest_lattice(radius, hole_radius, hole_depth, gap, tries, np.random.default_rng(seed))
+    return _jammed(key, len(_grow(sites, None, radius, hole_radius, hole_depth, _grow_rng(seed))))
+
+
+#: Count at which the growth jammed, per (radius, hole_radius, hole_depth, seed, gap, tries): the
+#: growth is deterministic, so a count above it fails again without growing.
+_JAMMED: dict = {}
+
+
+def _key(radius, hole_radius, hole_depth, seed, gap, tries):
+    """The cache key of a growth (None for an unseeded one, which is not reproducible)."""
+    if seed is None:
+        return None
+    return (float(radius), float(hole_radius), float(hole_depth), int(seed), float(gap), int(tries))
+
+
+def _jammed(key, count):
+    if key is not None:
+        if len(_JAMMED) >= 1024:
+            _JAMMED.clear()
+        _JAMMED[key] = count
+    return count
+
+
+def _grow_rng(seed):
+    """The growth's own stream of ``seed`` (it does not depend on what the lattices and
+    :func:`_small_fill` drew, so the growth is the same for every N)."""
+    return np.random.default_rng(np.random.SeedSequence(seed).spawn(1)[0])
+
+
+def _richest_lattice(radius, hole_radius, hole_depth, gap, tries, rng):
+    """The sites of the richest of ``tries`` shifted lattices (the first of equals), drawn as
+    :func:`random_packing` draws them when none holds its N."""
+    spacing = 2 * radius * (1 + gap)
+    best = None
+    for _ in range(tries):  # the lattices random_packing tries, in its order (first richest)
+        shift = rng.uniform(-0.5, 0.5, 3) * spacing
+        sites = _fcc_sites(radius, hole_radius, hole_depth / 2, spacing, shift)
+        if best is None or len(sites) > len(best):
+            best = sites
+    return best
+
+
 def max_packable(radius: float, hole_radius: float, hole_depth: float, gap: float = 0.02,
                  seed: int = 0, tries: int = 16) -> int:
-    """Largest N the initial-packing generator can place (best of ``tries`` lattice shifts)."""
-    rng = np.random.default_rng(seed)
-    spacing = 2 * radius * (1 + gap)
-    best = 0
-    for _ in range(tries):
-        shift = rng.uniform(-0.5, 0.5, 3) * spacing
-        best = max(best, len(_fcc_sites(radius, hole_radius, hole_depth / 2, spacing, shift)))
-    return best
+    """Largest N the initial-packing generator places for ``seed`` (:func:`densest_count`)."""
+    return densest_count(radius, hole_radius, hole_depth, seed=seed, gap=gap, tries=tries)
 
 
 def random_packing(n: int, radius: float, hole_radius: float, hole_depth: float, seed: int = 0,
@@ -97,16 +339,8 @@ def random_packing(n: int, radius: float, hole_radius: float, hole_depth: float,
             break
         if best is None or len(sites) > len(best):
             best = sites
-    if (best is None or len(best) < n) and n <= 200:  # few, large spheres only (O(n²) per pass)
-        relaxed = _relax_fill(n, radius, hole_radius, hole_depth, 2 * radius * 1.002, rng)
-        dmin = np.min(np.linalg.norm(relaxed[:, None] - relaxed[None], axis=-1) + 1e9 * np.eye(n))
-        if dmin >= 2 * radius:
-            best = relaxed
     if best is None or len(best) < n:
-        raise ValueError(
-            f"fill: {n} particles of diameter {2e3 * radius:.3g} mm do not fit in the hole "
-            f"(the packing generator could not place them); lower the filling rate or the bed fraction"
-        )
+        return _fill(n, best, radius, hole_radius, hole_depth, seed, gap, tries, rng)
     pick = rng.choice(len(best), size=n, replace=False)
     pts = best[pick]
     # Jitter inside the gap, then clip back inside the walls.
@@ -118,3 +352,26 @@ def random_packing(n: int, radius: float, hole_radius: float, hole_depth: float,
     pts[:, :2] *= scale[:, None]
     pts[:, 2] = np.clip(pts[:, 2], -(hole_depth / 2 - radius), hole_depth / 2 - radius)
     return pts
+
+
+def _fill(n, sites, radius, hole_radius, hole_depth, seed, gap, tries, rng):
+    """random_packing when no lattice holds n: :func:`_small_fill` (n ≤ _SMALL), else the growth
+    from the richest lattice's ``sites`` (n of the first packing of n or more it reaches)."""
+    if n <= _SMALL:
+        pts = _small_fill(n, radius, hole_radius, hole_depth, gap, rng)
+        if pts is not None:
+            return pts
+    key = _key(radius, hole_radius, hole_depth, seed, gap, tries)
+    reached = _JAMMED.get(key, n)
+    if reached >= n:
+        grow_rng = _grow_rng(seed)
+        grown = _grow(sites, n, radius, hole_radius, hole_depth, grow_rng)
+        if len(grown) >= n:
+            return grown[np.sort(grow_rng.choice(len(grown), size=n, replace=False))]
+        reached = _jammed(key, len(grown))
+    raise ValueError(
+        f"fill: {n} particles of diameter {2e3 * radius:.3g} mm do not fit in the hole "
+        f"({2e3 * hole_radius:.3g} mm × {1e3 * hole_depth:.3g} mm): the packing generator "
+        f"placed at most {reached} (densest count, seed {seed}); lower the filling rate or "
+        f"the bed fraction"
+    )

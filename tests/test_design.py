@@ -87,8 +87,9 @@ def test_relaxation_exact_at_integer_n(bed):
 
 
 def test_ensemble_objective_continuous_in_fill_across_an_integer():
+    # shaken hard enough that the partial slot (grown in at the wall) meets its neighbours
     spec = D.DesignSpec(rpm=600, excitation="sine", seeds=(0, 1), settle=1.5e-3, duration=5e-4,
-                        config={"hole_depth_mm": 15.0})
+                        config={"hole_depth_mm": 15.0, "sine_accel": 1000.0})
     d = 4.0
     per_fill = float(D.continuous_count(d * 1e-3, 1.0, 7.5e-3, 15e-3, 0.6))
     k = 25
