@@ -11,14 +11,44 @@ overlap ``δ > 0`` in contact; ``v_rel`` is the velocity of ``i``'s contact poin
 Laws:
 * :class:`HertzMindlin` — the standard DEM (LIGGGHTS ``hertz`` + ``tangential history``):
   F_n = k_n δ + γ_n δ̇, k_n = 4/3 E*√(R*δ), γ_n = −2√(5/6) β √(S_n m*), S_n = 2E*√(R*δ),
-  k_t = 8G*√(R*δ), γ_t = −2√(5/6) β √(k_t m*), |F_t| ≤ μ F_n. The tensile end of the damped
-  contact is kept (no clamp at F_n = 0), which makes the restitution exactly e.
+  k_t = 8G*√(R*δ), γ_t = −2√(5/6) β √(k_t m*), Coulomb cap as chosen by ``coulomb`` (below).
+  The tensile end of the damped contact is kept (no clamp at F_n = 0, LIGGGHTS
+  ``limitForce off``), which makes the restitution exactly e.
 * :class:`LinearSpringDashpot` — the paper's Eq. 5: F_n = k δ + c δ̇ with k = 4/3 E*√R*
   (Eq. 15's constant used as a linear stiffness, N/m, as the paper does), c = 2ζ√(m* k),
   ζ = −β; k_s = γ k (Eq. 14), c_s = 2ζ√(m* k_s).
 
-Both: tangential spring with history, rotated into the current tangent plane each step, and a
-smoothed Coulomb limit; rolling resistance by the constant directional torque model
+Both: tangential spring ξ with history (ξ ← ξ rotated into the current tangent plane, its length
+kept, + v_t dt; reset when the contact opens) and a Coulomb cap in one of two forms, the static
+field ``coulomb`` (config ``tangential``):
+
+* ``"trial"`` (default) — the whole trial force F_trial = −k_t ξ − γ_t v_t is tested against
+  μ max(F_n, 0) and scaled: F_t = λ F_trial, ξ ← λ ξ (λ = min(1, μF_n/|F_trial|)); |F_t| ≤
+  μ max(F_n, 0) always, no friction in tension.
+* ``"liggghts"`` — LIGGGHTS 3.8 ``tangential_model_history.h``: the spring force F_s = −k_t ξ
+  alone is tested against μ|F_n|; sliding (|F_s| > μ|F_n|) rescales ξ and F_s to the cone and
+  F_t = F_s; sticking adds the damping, F_t = F_s − γ_t v_t. Friction persists in the tensile
+  end (|F_n|), and while sticking |F_t| may exceed μ|F_n| by the damping (at the onset of an
+  oblique impact, before the spring has loaded, F_t ≈ −γ_t v_t). Sharp, this reproduces LIGGGHTS
+  to rounding (1e-12 on oblique sphere–wall impacts, ``benchmarks/oblique.py``): the form for
+  comparisons with the peer.
+
+Why ``"trial"`` is the default: it never exceeds the Coulomb cone, it is closer to the sliding
+limit (against the rigid-body Coulomb impulse of gross sliding, μ(1 + e) m v_n, it overshoots the
+rebound spin by ~1 % where ``"liggghts"`` does by ~4 %, e 0.7), and its force stays a
+smooth function of the state across the stick–slip switch (below). Chung & Ooi's test 4 (alumina
+on aluminium alloy, 3.9 m/s, μ 0.092) does not separate the forms: they differ by < 0.05 % from
+20° and by up to 4.7 % in spin at 5°.
+
+Both forms give F_t = μF_n in gross sliding while F_n > 0; in an oblique impact they differ by the
+sticking phases (the damping) and the tensile end: on steel, d 5 mm, 1 m/s, e 0.7, μ 0.3 the
+rebound spin by up to 8.2 % at 5–15° from the normal and 2.5 % at 85°, e_t by ≤ 2.2 % (0.12 % at
+85°) (``benchmarks/results/oblique_2026-12-17.json``). Against the rigid-body Coulomb impulse of
+gross sliding, μ(1 + e) m v_n, "trial" overshoots the spin by ~1 % and "liggghts" by ~4 % (e 0.7;
+the tensile end and the damping of its sticking onset). One difference from LIGGGHTS remains in
+both forms: ξ is rotated into the new tangent plane keeping its length, where LIGGGHTS projects
+it (shorter by O(θ²) for a normal turning by θ in a step); on a flat wall the two coincide. Rolling
+resistance by the constant directional torque model
 T_r = −μ_r R* F_n ω̂_rel (Ai et al. 2011, model A), capped so that one step cannot reverse the
 relative spin: |T_r| ≤ I* |ω_rel| / dt (I* the effective moment of inertia). Without the cap
 the explicit scheme chatters around ω_rel = 0 and its tangent (the gradient) explodes; with it,
@@ -28,7 +58,12 @@ Coulomb limit) and turns into a stable viscous stop near rest.
 Smoothing (all static floats, 0 = sharp law):
 * ``overlap_smoothing`` (m): the contact switch; δ is replaced by softplus_ε(δ).
 * ``friction_smoothing`` (-): width ε of the regularised Coulomb saturation (see
-  :func:`gearpd_jax._smooth.smooth_saturation`).
+  :func:`gearpd_jax._smooth.smooth_saturation`): λ = μ|F_n| s(x) / |F|, x = |F| / (μ|F_n|) with
+  F the tested force (F_s or F_trial); in the ``"liggghts"`` form the damping is added with the
+  weight :func:`stick_weight` (x), the step [x ≤ 1] smoothed over the same ε, so that the force
+  stays a smooth function of the state. Its slope in x across the stick–slip switch is then
+  O(γ_t|v_t| / ε) (the damping switched off over a width ε), where the ``"trial"`` form's slope
+  stays bounded (only its curvature is O(1/ε)): the price of LIGGGHTS' form for gradients.
 """
 
 from __future__ import annotations
@@ -43,6 +78,24 @@ from jax import Array
 from ._smooth import safe_div, safe_norm, safe_pow, smooth_relu, smooth_saturation
 
 _SQRT56 = (5.0 / 6.0) ** 0.5
+
+COULOMB_FORMS = ("liggghts", "trial")
+COULOMB_DEFAULT = "trial"  # why: the module docstring
+
+
+def stick_weight(x, eps):
+    """Weight of the sticking branch of the ``"liggghts"`` Coulomb cap: [x ≤ 1] smoothed.
+
+    ``x = |k_t ξ| / (μ|F_n|)``. Sharp (eps = 0): 1 while the spring force is within the cone
+    (sticking, LIGGGHTS adds the tangential damping), 0 when it slides. Smoothed: the
+    hyperbolic step ``(1 + (1 - x) / sqrt((1 - x)² + eps²)) / 2``, the derivative of the soft
+    minimum behind :func:`gearpd_jax._smooth.smooth_saturation` (1 − O(eps²) at x = 0, 1/2 at
+    x = 1, → 0 as x → ∞), so the damping fades out over the same width as the cap sets in.
+    """
+    if eps == 0.0:
+        return (x <= 1.0).astype(jnp.result_type(x))
+    u = 1.0 - x
+    return 0.5 * (1.0 + u / jnp.sqrt(u * u + eps * eps))
 
 
 class ContactGeometry(NamedTuple):
@@ -93,11 +146,21 @@ class ContactOut(NamedTuple):
 
 
 class AbstractContactLaw(eqx.Module):
-    """Interface: subclasses supply the normal and tangential stiffness/damping laws."""
+    """Interface: subclasses supply the normal and tangential stiffness/damping laws.
+
+    Static fields: ``overlap_smoothing`` (m), ``friction_smoothing`` (-), ``rolling`` and
+    ``coulomb``, the Coulomb cap: ``"trial"`` (default) or ``"liggghts"`` (module docstring);
+    another value raises ``ValueError`` naming ``coulomb``.
+    """
 
     overlap_smoothing: float = eqx.field(static=True, default=0.0)
     friction_smoothing: float = eqx.field(static=True, default=1e-3)
     rolling: bool = eqx.field(static=True, default=True)
+    coulomb: str = eqx.field(static=True, default=COULOMB_DEFAULT)
+
+    def __check_init__(self):
+        if self.coulomb not in COULOMB_FORMS:
+            raise ValueError(f"coulomb: expected one of {COULOMB_FORMS}, got {self.coulomb!r}")
 
     @abc.abstractmethod
     def coefficients(self, d, p: ContactProps):
@@ -121,9 +184,15 @@ class AbstractContactLaw(eqx.Module):
         xi_p = xi_p * safe_div(xi_norm0, safe_norm(xi_p))[..., None]
         v_t = g.v_rel - jnp.sum(g.v_rel * n, axis=-1, keepdims=True) * n
         xi_trial = xi_p + v_t * dt
-        f_trial = -k_t[..., None] * xi_trial - gamma_t[..., None] * v_t
+        f_damp = -gamma_t[..., None] * v_t
+        liggghts = self.coulomb == "liggghts"
+        if liggghts:  # the spring alone is capped at μ|F_n|; damping only while sticking
+            f_trial = -k_t[..., None] * xi_trial
+            limit = p.mu * jnp.abs(fn)
+        else:  # "trial": the whole trial force is capped at μ max(F_n, 0)
+            f_trial = -k_t[..., None] * xi_trial + f_damp
+            limit = p.mu * jnp.maximum(fn, 0.0)
         f_trial_mag = safe_norm(f_trial)
-        limit = p.mu * jnp.maximum(fn, 0.0)
         # λ = μF_n s(x) / |F_trial|, x = |F_trial| / (μ F_n): the smoothed Coulomb cap.
         x = safe_div(f_trial_mag, limit)
         lam = jnp.where(
@@ -131,6 +200,9 @@ class AbstractContactLaw(eqx.Module):
         )
         lam = jnp.where(limit > 0, lam, 0.0)
         f_t = lam[..., None] * f_trial
+        if liggghts:
+            stick = jnp.where(limit > 0, stick_weight(x, self.friction_smoothing), 0.0)
+            f_t = f_t + stick[..., None] * f_damp
         xi_new = jnp.where(active[..., None], lam[..., None] * xi_trial, 0.0)
         u_t = 0.5 * k_t * jnp.sum(xi_new * xi_new, axis=-1)
 

@@ -155,6 +155,7 @@ def contacts_reference(law, cavity, par: dict, pos, vel, angvel, r, m, inertia, 
 # -- native kernel ---------------------------------------------------------------------------
 
 _LAW_IDS = {HertzMindlin: 0, LinearSpringDashpot: 1}
+_COULOMB_IDS = {"trial": 0, "liggghts": 1}  # contacts.cc Law::liggghts
 
 
 def native_supports(model) -> bool:
@@ -183,7 +184,8 @@ def _ffi(law, dtype, arrays):
                             vmap_method="broadcast_all")
     return call(*arrays, law=np.int32(_LAW_IDS[type(law)]), rolling=np.int32(bool(law.rolling)),
                 eps_overlap=np.float64(law.overlap_smoothing),
-                eps_friction=np.float64(law.friction_smoothing))
+                eps_friction=np.float64(law.friction_smoothing),
+                coulomb=np.int32(_COULOMB_IDS[law.coulomb]))
 
 
 def _unpack_native(outs) -> Contacts:

@@ -1,8 +1,9 @@
 """The model PyTree: everything a rollout needs that is not the dynamic state.
 
 Array fields are the differentiable parameters (radii, restitution, friction, materials,
-cavity, excitation, carrier, dt); static fields set shapes and compiled code (contact law and its
-smoothing, frame, pair-list skin, cadence and box). Changing an array field never recompiles.
+cavity, excitation, carrier, dt); static fields set shapes and compiled code (contact law, its
+smoothing and Coulomb form, frame, pair-list skin, cadence and box). Changing an array field
+never recompiles.
 """
 
 from __future__ import annotations
@@ -46,7 +47,8 @@ class Model(eqx.Module):
             weights in {0, 1} the whole particles' dynamics and every ledger entry are exactly
             those of the model without the zero-weight slots. The pair-list skin check skips
             zero-weight slots (they cannot affect anything, see ``_pairs.skin_violated``).
-        law: contact law (static: its smoothing scales select compiled code).
+        law: contact law (static: its smoothing scales and its Coulomb form ``coulomb``,
+            ``"liggghts"`` or ``"trial"``, select compiled code; see :mod:`gearpd_jax._contact`).
         frame: ``"full"`` or ``"paper"`` (see :mod:`gearpd_jax._frame`).
         skin: pair-list skin, m; cutoff = 2 r_max + skin.
         rebuild_every: steps between pair-list rebuilds.

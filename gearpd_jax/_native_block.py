@@ -38,7 +38,7 @@ from jax.custom_batching import custom_vmap
 
 from . import _native
 from ._carrier import CarrierState
-from ._forces import _LAW_IDS, PARAMS, _param_values, native_supports
+from ._forces import _COULOMB_IDS, _LAW_IDS, PARAMS, _param_values, native_supports
 from ._ledger import Ledger
 
 _FRAMES = {"full": 0, "paper": 1}
@@ -100,6 +100,7 @@ def _attrs(model):
     return dict(law=np.int32(_LAW_IDS[type(law)]), rolling=np.int32(bool(law.rolling)),
                 eps_overlap=np.float64(law.overlap_smoothing),
                 eps_friction=np.float64(law.friction_smoothing),
+                coulomb=np.int32(_COULOMB_IDS[law.coulomb]),
                 frame=np.int32(_FRAMES[model.frame]), carrier=np.int32(model.carrier is not None),
                 weighted=np.int32(model.occupancy is not None))
 

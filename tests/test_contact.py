@@ -102,26 +102,34 @@ def test_linear_law_restitution_and_contact_time(e):
     assert np.sum(delta > 0) * dt == pytest.approx(t_lin, rel=0.01)
 
 
-def _oblique(mu, tan_theta, e=0.7, friction_smoothing=1e-3, v=1.0):
+def _oblique(mu, tan_theta, e=0.7, friction_smoothing=1e-3, v=1.0, coulomb="liggghts"):
     vn = v / math.sqrt(1 + tan_theta**2)
     vt = vn * tan_theta
     tc = hertz_time_exact(R, M, vn)
     dt = tc / 300
-    law = gp.HertzMindlin(friction_smoothing=friction_smoothing)
+    law = gp.HertzMindlin(friction_smoothing=friction_smoothing, coulomb=coulomb)
     model = make_model([R], e=e, mu=mu, dt=dt, law=law, hole_radius=0.02, depth=0.02)
     z0 = -0.01 + R + 2 * vn * dt
     s, _ = trajectory(model, start(model, [[0, 0, z0]], [[vt, 0, -vn]]), 600)
     return s, vn, vt
 
 
-def test_oblique_impact_sliding_regime():
+@pytest.mark.parametrize("coulomb,spin_tol", [("trial", 0.02), ("liggghts", 0.05)])
+def test_oblique_impact_sliding_regime(coulomb, spin_tol):
+    """Gross sliding (tan θ ≥ 3 > 7μ(1+e)/2) against the rigid-body Coulomb impulse μ(1+e)m v_n.
+
+    The damped Hertz contact ends in tension (F_n < 0), which the rigid-body theory has not:
+    "trial" (friction on max(F_n, 0)) overshoots the spin by ~1 %; "liggghts" by ~3.5–4 % (e 0.7),
+    from the friction it keeps in the tensile end (μ|F_n|) and the uncapped damping −γ_t v_t of
+    its sticking onset (the spring alone is tested: while k_t ξ ≤ μ|F_n| at the first instants
+    of the contact, |F_t| ≈ γ_t v_t exceeds μ F_n)."""
     mu, e = 0.3, 0.7
     for tan_theta in (3.0, 6.0):
-        s, vn, vt = _oblique(mu, tan_theta, e)
+        s, vn, vt = _oblique(mu, tan_theta, e, coulomb=coulomb)
         e_t = float(s.vel[0, 0]) / vt
         assert e_t == pytest.approx(1 - mu * (1 + e) / tan_theta, rel=0.02)
         spin = float(jnp.linalg.norm(s.angvel[0]))
-        assert spin == pytest.approx(5 * mu * (1 + e) * vn / (2 * R), rel=0.02)
+        assert spin == pytest.approx(5 * mu * (1 + e) * vn / (2 * R), rel=spin_tol)
         assert float(s.vel[0, 2]) / vn == pytest.approx(e, rel=0.01)
         # Friction (−x) acts at the contact point −R ẑ: torque (−R ẑ) × (−F x̂) = +R F ŷ.
         assert float(s.angvel[0, 1]) == pytest.approx(spin, rel=1e-6)
@@ -148,3 +156,117 @@ def test_smoothed_contact_switch_converges_to_sharp_law():
     errs = [abs(res[k] - res[0.0]) for k in (1e-7, 1e-8, 1e-9)]
     assert errs[0] > errs[1] > errs[2]
     assert errs[2] < 1e-3
+
+
+# -- the Coulomb cap: LIGGGHTS `tangential history` against an independent integrator ---------
+
+def _numpy_oblique(theta_deg, mu=0.3, e=0.7, v=1.0, dt_frac=1 / 300):
+    """One sphere (radius R, steel) hitting the flat z = -0.01 at ``theta_deg`` from the normal.
+
+    A plain explicit loop written from LIGGGHTS 3.8 (``fix nve/sphere`` velocity Verlet, forces
+    from the half-step velocities; ``normal_model_hertz`` with the tensile end of the damped
+    contact kept; ``tangential_model_history``: ξ += v_t dt, then the spring force −k_t ξ alone
+    is tested against μ|F_n|: sliding rescales ξ and the force to the cone, sticking adds the
+    damping −γ_t v_t). Lever arm R − δ/2 as in gearpd_jax._forces. Returns (e_n, e_t, ω_y)."""
+    from gearpd_jax._materials import effective_shear
+
+    g_star = float(effective_shear(STEEL, STEEL))
+    th = math.radians(theta_deg)
+    vn, vt = v * math.cos(th), v * math.sin(th)
+    dt = hertz_time_exact(R, M, vn) * dt_frac
+    inertia = 0.4 * M * R * R
+    le = math.log(e)
+    beta = le / math.sqrt(le * le + math.pi**2)
+    z_wall = -0.01
+    x = np.array([0.0, 0.0, z_wall + R + 2 * vn * dt])
+    vel = np.array([vt, 0.0, -vn])
+    w = np.zeros(3)
+    f = np.zeros(3)
+    tq = np.zeros(3)
+    xi = np.zeros(3)
+    nrm = np.array([0.0, 0.0, 1.0])
+    for _ in range(600):
+        vh = vel + 0.5 * dt * f / M
+        wh = w + 0.5 * dt * tq / inertia
+        x = x + dt * vh
+        delta = R - (x[2] - z_wall)
+        f = np.zeros(3)
+        tq = np.zeros(3)
+        if delta > 0:
+            arm = R - 0.5 * delta
+            vrel = vh + np.cross(wh, -arm * nrm)
+            vnr = vrel @ nrm
+            vtr = vrel - vnr * nrm
+            srd = math.sqrt(R * delta)
+            kt = 8.0 * g_star * srd
+            gn = -2.0 * math.sqrt(5 / 6) * beta * math.sqrt(2.0 * E_STAR * srd * M)
+            gt = -2.0 * math.sqrt(5 / 6) * beta * math.sqrt(kt * M)
+            fn = 4.0 / 3.0 * E_STAR * srd * delta - gn * vnr
+            xi = xi + vtr * dt
+            xi = xi - (xi @ nrm) * nrm
+            ft = -kt * xi
+            fs, cap = np.linalg.norm(ft), mu * abs(fn)
+            if fs > cap:
+                ft = ft * (cap / fs) if np.linalg.norm(xi) > 0 else np.zeros(3)
+                xi = -ft / kt
+            else:
+                ft = ft - gt * vtr
+            f = fn * nrm + ft
+            tq = np.cross(-arm * nrm, ft)
+        else:
+            xi = np.zeros(3)
+        vel = vh + 0.5 * dt * f / M
+        w = wh + 0.5 * dt * tq / inertia
+    return vel[2] / vn, vel[0] / vt, w[1]
+
+
+def _jax_oblique(theta_deg, coulomb, friction_smoothing=0.0, mu=0.3, e=0.7, v=1.0, kernel="jax"):
+    import dataclasses
+
+    th = math.radians(theta_deg)
+    vn, vt = v * math.cos(th), v * math.sin(th)
+    dt = hertz_time_exact(R, M, vn) / 300
+    law = gp.HertzMindlin(friction_smoothing=friction_smoothing, coulomb=coulomb)
+    model = make_model([R], e=e, mu=mu, dt=dt, law=law, hole_radius=0.02, depth=0.02)
+    model = dataclasses.replace(model, kernel=kernel)
+    z0 = -0.01 + R + 2 * vn * dt
+    s, _ = trajectory(model, start(model, [[0, 0, z0]], [[vt, 0, -vn]]), 600)
+    return float(s.vel[0, 2]) / vn, float(s.vel[0, 0]) / vt, float(s.angvel[0, 1])
+
+
+@pytest.mark.parametrize("theta", [5.0, 30.0, 80.0], ids=["stick", "mixed", "slide"])
+def test_liggghts_coulomb_matches_independent_integrator(theta):
+    ref = _numpy_oblique(theta)
+    got = _jax_oblique(theta, "liggghts")
+    # the same arithmetic in another order: agreement to rounding (measured ≤ 5e-16)
+    assert got[0] == pytest.approx(ref[0], rel=1e-12)  # e_n
+    assert got[1] == pytest.approx(ref[1], rel=1e-12)  # e_t
+    assert got[2] == pytest.approx(ref[2], rel=1e-12)  # rebound spin ω′
+    if theta == 5.0:  # where the forms differ most: the damping of the stuck spring
+        trial = _jax_oblique(theta, "trial")
+        assert abs(trial[2] / ref[2] - 1) > 0.03
+
+
+def test_coulomb_forms_agree_in_the_sliding_limit():
+    """Gross sliding throughout (85°): both forms give F_t = μF_n while F_n > 0; they differ
+    only by the friction the "liggghts" form keeps in the tensile end (μ|F_n|), ~1 % of the
+    spin and < 0.1 % of e_t here."""
+    a = _jax_oblique(85.0, "trial", friction_smoothing=1e-3)
+    b = _jax_oblique(85.0, "liggghts", friction_smoothing=1e-3)
+    assert a[0] == pytest.approx(b[0], rel=1e-12)  # the normal law is the same
+    assert b[1] == pytest.approx(a[1], rel=1e-3)
+    assert b[2] == pytest.approx(a[2], rel=0.02)
+
+
+def test_coulomb_form_refused_for_unknown_values():
+    with pytest.raises(ValueError, match="coulomb"):
+        gp.HertzMindlin(coulomb="lammps")
+    with pytest.raises(ValueError, match="tangential"):
+        gp.SimulationConfig(tangential="lammps")
+    cfg = gp.SimulationConfig(tangential="trial")
+    assert gp.SimulationConfig.from_dict(cfg.to_dict()).tangential == "trial"
+    from gearpd_jax._config import TANGENTIAL
+    from gearpd_jax._contact import COULOMB_DEFAULT, COULOMB_FORMS
+
+    assert set(TANGENTIAL) == set(COULOMB_FORMS)
+    assert gp.SimulationConfig().tangential == COULOMB_DEFAULT

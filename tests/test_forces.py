@@ -74,11 +74,22 @@ def _assert_close(nat, ref, rtol):
             np.testing.assert_allclose(a, b, rtol=0, atol=rtol * scale, err_msg=name)
 
 
-@pytest.mark.parametrize("law", [gp.HertzMindlin(),
-                                 gp.HertzMindlin(overlap_smoothing=2e-7, friction_smoothing=0.05),
-                                 gp.HertzMindlin(rolling=False), gp.LinearSpringDashpot()],
-                         ids=["hertz", "hertz-smooth", "hertz-norolling", "linear"])
-@pytest.mark.parametrize("occupancy", [False, True], ids=["whole", "occupancy"])
+@pytest.mark.parametrize("law,occupancy", [
+    *[pytest.param(law, occ, id=f"{name}-{'occupancy' if occ else 'whole'}")
+      for name, law in (("hertz", gp.HertzMindlin()),
+                        ("hertz-smooth", gp.HertzMindlin(overlap_smoothing=2e-7,
+                                                         friction_smoothing=0.05)),
+                        ("hertz-norolling", gp.HertzMindlin(rolling=False)),
+                        ("linear", gp.LinearSpringDashpot()))
+      for occ in (False, True)],
+    # the other Coulomb cap and the sharp laws: the whole bed (occupancy does not touch the law)
+    *[pytest.param(law, False, id=name)
+      for name, law in (("hertz-sharp", gp.HertzMindlin(friction_smoothing=0.0)),
+                        ("hertz-liggghts", gp.HertzMindlin(coulomb="liggghts")),
+                        ("hertz-liggghts-sharp", gp.HertzMindlin(coulomb="liggghts",
+                                                                 friction_smoothing=0.0)),
+                        ("linear-liggghts", gp.LinearSpringDashpot(coulomb="liggghts")))],
+])
 def test_native_equals_reference(law, occupancy):
     model, args = _bed(law=law, occupancy=occupancy)
     nat, ref = _both(model, args)
@@ -139,7 +150,7 @@ def test_fallback_without_compiler(monkeypatch):
     with pytest.warns(RuntimeWarning, match="pure-JAX"):
         assert _native.resolve("auto") == "jax"
     assert _native.resolve("auto") == "jax"  # warned once
-    with pytest.raises(RuntimeError, match="no C\\+\\+ compiler"):
+    with pytest.raises(ValueError, match="^kernel='native': .*no C\\+\\+ compiler"):
         _native.resolve("native")
     monkeypatch.setenv("GEARPD_KERNEL", "jax")
     monkeypatch.setattr(_native, "_STATE", {"ok": True})

@@ -72,6 +72,27 @@ def test_native_block_equals_jax_steps(carrier, occupancy, frame):
     assert float(sa.ledger.dissipated) > float(s.ledger.dissipated)
 
 
+@pytest.mark.parametrize("coulomb,eps", [("liggghts", 1e-3)], ids=["liggghts"])
+def test_native_block_coulomb_forms(coulomb, eps):
+    """LIGGGHTS' Coulomb cap (the default "trial" is covered above; its sharp form's forces in
+    tests/test_forces.py): the block and its native tangent against the JAX steps."""
+    model, s = _case(carrier=False)
+    law = dataclasses.replace(model.law, coulomb=coulomb, friction_smoothing=eps)
+    model = eqx.tree_at(lambda m: m.law, model, law)
+    nat = dataclasses.replace(model, kernel="native")
+    _compare(jax.jit(native_block)(nat, s), jax.jit(reference_block)(nat, s), 1e-10)
+    ref = dataclasses.replace(model, kernel="jax")
+
+    def run(mu, mdl):
+        return run_blocks(eqx.tree_at(lambda m: m.friction, mdl, mu), s, 2)[0].ledger.dissipated
+
+    mu0, one = jnp.asarray(0.3), jnp.ones(())
+    t_nat = jax.jit(lambda x: jax.jvp(lambda q: run(q, dataclasses.replace(nat, tangent="native")),
+                                      (x,), (one,))[1])(mu0)
+    t_ref = jax.jit(lambda x: jax.jvp(lambda q: run(q, ref), (x,), (one,))[1])(mu0)
+    np.testing.assert_allclose(t_nat, t_ref, rtol=1e-8)
+
+
 def test_native_block_linear_law_and_gradients():
     model, s = _case(carrier=False, law="linear")
     nat = dataclasses.replace(model, kernel="native")

@@ -180,6 +180,7 @@ struct Law {
   T eps_ov, eps_fr, beta, mu, mu_roll, dt;
   T cut;  // a contact is active (keeps its history, exerts force) for delta > cut
   T m0;   // sat_m0(eps_fr)
+  bool liggghts;  // Coulomb cap (AbstractContactLaw.coulomb): 1 "liggghts", 0 "trial"
 };
 
 // AbstractContactLaw: active = delta > -30 eps with overlap smoothing, delta > 0 without.
@@ -254,9 +255,16 @@ __attribute__((always_inline)) inline Out<T> contact_k(const Law<T>& L, const Pr
   xi_p = safe_div(xi_norm0, norm(xi_p)) * xi_p;
   V3<T> v_t = v_rel - dot(v_rel, n) * n;
   V3<T> xi_trial = xi_p + L.dt * v_t;
-  V3<T> f_trial = T(-1) * (k_t * xi_trial + gamma_t * v_t);
+  // Coulomb cap: "liggghts" caps the spring alone at mu |F_n| and adds the damping only while
+  // sticking; "trial" caps spring + damping at mu max(F_n, 0). Selects, not branches.
+  const bool lig = L.liggghts;
+  V3<T> f_s = T(-1) * (k_t * xi_trial);
+  V3<T> f_d = T(-1) * (gamma_t * v_t);
+  V3<T> f_sd = f_s + f_d;
+  V3<T> f_trial{lig ? f_s.x : f_sd.x, lig ? f_s.y : f_sd.y, lig ? f_s.z : f_sd.z};
   T ftm = norm(f_trial);
-  T limit = L.mu * std::max(fn, T(0));
+  T fn_abs = fabs(fn), fn_pos = std::max(fn, T(0));
+  T limit = L.mu * (lig ? fn_abs : fn_pos);
   T x = safe_div(ftm, limit);
   T sat;
   if (sharp_fr) {
@@ -266,7 +274,16 @@ __attribute__((always_inline)) inline Out<T> contact_k(const Law<T>& L, const Pr
   }
   T lam = ftm > 0 ? safe_div(limit * sat, ftm) : T(1);
   lam = limit > 0 ? lam : T(0);
-  V3<T> f_t = lam * f_trial;
+  // the sticking weight of the damping (_contact.stick_weight): [x <= 1], smoothed over eps_fr
+  T stick;
+  if (sharp_fr) {
+    stick = x <= T(1) ? T(1) : T(0);
+  } else {
+    T u = T(1) - x;
+    stick = T(0.5) * (T(1) + u / sqrt(u * u + L.eps_fr * L.eps_fr));
+  }
+  stick = (lig && limit > 0) ? stick : T(0);
+  V3<T> f_t = lam * f_trial + stick * f_d;
   // selects, not branches (an inactive contact's outputs are zero)
   o.xi = V3<T>{o.active ? lam * xi_trial.x : T(0), o.active ? lam * xi_trial.y : T(0),
                o.active ? lam * xi_trial.z : T(0)};
@@ -827,7 +844,7 @@ ffi::Error Contacts(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT
                     ffi::ResultBuffer<ffi::PRED> touch_r, ffi::ResultBuffer<DT> wxi_r,
                     ffi::ResultBuffer<ffi::PRED> wtouch_r, ffi::ResultBuffer<DT> fsum_r,
                     ffi::ResultBuffer<ffi::S32> isum_r, int32_t law, int32_t rolling,
-                    double eps_ov, double eps_fr) {
+                    double eps_ov, double eps_fr, int32_t coulomb) {
   using T = ffi::NativeType<DT>;
   auto rdims = r_b.dimensions();
   auto xdims = xi_b.dimensions();
@@ -853,7 +870,7 @@ ffi::Error Contacts(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT
     std::copy_n(wtouch_b.typed_data() + b * n * 3, n * 3, wtouch_o);
     const int32_t* ii = idx_b.typed_data() + b * 2 * np;
     Law<T> L{law, rolling != 0, T(eps_ov), T(eps_fr), par[kBeta], par[kMu], par[kMuRoll], par[kDt],
-           active_cut<T>(eps_ov), sat_m0(T(eps_fr))};
+           active_cut<T>(eps_ov), sat_m0(T(eps_fr)), coulomb == 1};
     Sums<T> s = eval_contacts<T>(
         n, np, pos_b.typed_data() + b * n * 3, vel_b.typed_data() + b * n * 3,
         angvel_b.typed_data() + b * n * 3, r_b.typed_data() + b * n, m_b.typed_data() + b * n,
@@ -884,7 +901,7 @@ void block_steps(int64_t n, int64_t np, int64_t nk, S* pos, S* vel, S* w, S* F_o
                  bool* touch, S* path, S* wxi, bool* wtouch, S* sc, int32_t* cnt, const S* r,
                  const S* m, const S* in, const S* occ, const int32_t* ii, const S* par,
                  const S* kin, int32_t law, int32_t rolling, double eps_ov, double eps_fr,
-                 int32_t frame, int32_t carrier, int32_t weighted) {
+                 int32_t coulomb, int32_t frame, int32_t carrier, int32_t weighted) {
   // The steps keep the forces in rows of kRow >= 21 values, 64-byte aligned: the scatter's wide
   // loads and stores of a row then never straddle cache lines, and the loads of a row written by
   // the previous contact are served from the store buffer (21-value rows at 8-byte alignment made
@@ -899,7 +916,7 @@ void block_steps(int64_t n, int64_t np, int64_t nk, S* pos, S* vel, S* w, S* F_o
   const S dt = par[kDt], half_dt = S(0.5) * par[kDt];
   const S g0 = par[kGravity], pitch = par[kPitch], angle = par[kAngle];
   Law<S> L{law, rolling != 0, S(eps_ov), S(eps_fr), par[kBeta], par[kMu], par[kMuRoll], dt,
-         active_cut<S>(eps_ov), sat_m0(S(eps_fr))};
+         active_cut<S>(eps_ov), sat_m0(S(eps_fr)), coulomb == 1};
   std::vector<S> dx(n * 6);          // displacements and rotations of the step
   std::vector<S> inv(2 * n);         // 1/m, 1/I
   SlotCache cache;                   // the pair list is fixed for the block's steps
@@ -1026,7 +1043,8 @@ ffi::Error Block(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> a
                  ffi::ResultBuffer<DT> path_r, ffi::ResultBuffer<DT> wxi_r,
                  ffi::ResultBuffer<ffi::PRED> wtouch_r, ffi::ResultBuffer<DT> scal_r,
                  ffi::ResultBuffer<ffi::S32> cnt_r, int32_t law, int32_t rolling, double eps_ov,
-                 double eps_fr, int32_t frame, int32_t carrier, int32_t weighted) {
+                 double eps_fr, int32_t coulomb, int32_t frame, int32_t carrier,
+                 int32_t weighted) {
   using T = ffi::NativeType<DT>;
   auto rdims = r_b.dimensions();
   auto xdims = xi_b.dimensions();
@@ -1076,7 +1094,7 @@ ffi::Error Block(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT> a
     const T* par = par_b.typed_data() + b * kNBlockPar;
     const T* kin = kin_b.typed_data() + b * nk * 6;
     block_steps<T>(n, np, nk, pos, vel, w, F0, xi, touch, path, wxi, wtouch, sc,
-                   cnt, r, m, in, occ, ii, par, kin, law, rolling, eps_ov, eps_fr, frame, carrier,
+                   cnt, r, m, in, occ, ii, par, kin, law, rolling, eps_ov, eps_fr, coulomb, frame, carrier,
                    weighted);
   }
   return ffi::Error::Success();
@@ -1109,7 +1127,7 @@ struct JvpIo {  // one member's buffers; tan[q] / dout[q] point at direction k0 
 
 template <typename T, int K>
 void jvp_member(const JvpIo<T>& io, int32_t law, int32_t rolling, double eps_ov, double eps_fr,
-                int32_t frame, int32_t carrier, int32_t weighted) {
+                int32_t coulomb, int32_t frame, int32_t carrier, int32_t weighted) {
   using D = Dual<T, K>;
   const int64_t n = io.n, np = io.np, nk = io.nk;
   const int64_t per[14] = {n * 3, n * 3, n * 3, n * 21, n, n, n, n, np * 3, n, n * 9, kNScal,
@@ -1128,7 +1146,7 @@ void jvp_member(const JvpIo<T>& io, int32_t law, int32_t rolling, double eps_ov,
                  reinterpret_cast<bool*>(touch.data()), a[9].data(), a[10].data(),
                  reinterpret_cast<bool*>(wtouch.data()), a[11].data(), cnt, a[4].data(),
                  a[5].data(), a[6].data(), a[7].data(), io.idx, a[12].data(), a[13].data(), law,
-                 rolling, eps_ov, eps_fr, frame, carrier, weighted);
+                 rolling, eps_ov, eps_fr, coulomb, frame, carrier, weighted);
   for (int o = 0; o < 8; ++o) {
     const std::vector<D>& x = a[kJvpOuts[o]];
     if (io.pout[o])
@@ -1161,8 +1179,8 @@ ffi::Error BlockJvp(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT
                     ffi::ResultBuffer<DT> dangvel_r, ffi::ResultBuffer<DT> dforces_r,
                     ffi::ResultBuffer<DT> dxi_r, ffi::ResultBuffer<DT> dpath_r,
                     ffi::ResultBuffer<DT> dwxi_r, ffi::ResultBuffer<DT> dscal_r, int32_t law,
-                    int32_t rolling, double eps_ov, double eps_fr, int32_t frame, int32_t carrier,
-                    int32_t weighted) {
+                    int32_t rolling, double eps_ov, double eps_fr, int32_t coulomb,
+                    int32_t frame, int32_t carrier, int32_t weighted) {
   using T = ffi::NativeType<DT>;
   auto rdims = r_b.dimensions();
   auto xdims = xi_b.dimensions();
@@ -1223,7 +1241,7 @@ ffi::Error BlockJvp(ffi::Buffer<DT> pos_b, ffi::Buffer<DT> vel_b, ffi::Buffer<DT
       io.wtouch_out = k0 == 0 ? wtouch_r->typed_data() + b * n * 3 : nullptr;
       io.cnt_out = k0 == 0 ? cnt_r->typed_data() + b * 2 : nullptr;
       const int64_t kc = std::min<int64_t>(kMaxDir, ndir - k0);
-      auto run = [&]<int K>() { jvp_member<T, K>(io, law, rolling, eps_ov, eps_fr, frame, carrier, weighted); };
+      auto run = [&]<int K>() { jvp_member<T, K>(io, law, rolling, eps_ov, eps_fr, coulomb, frame, carrier, weighted); };
       if (kc == 1) run.template operator()<1>();
       else if (kc == 2) run.template operator()<2>();
       else if (kc == 3) run.template operator()<3>();
@@ -1381,7 +1399,8 @@ ffi::Error Rebuild(ffi::Buffer<DT> pos_b, ffi::Buffer<ffi::S32> oldkey_b, ffi::B
       .Attr<int32_t>("law")                                                                   \
       .Attr<int32_t>("rolling")                                                               \
       .Attr<double>("eps_overlap")                                                            \
-      .Attr<double>("eps_friction")
+      .Attr<double>("eps_friction")                                                           \
+      .Attr<int32_t>("coulomb")
 
 XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdContactsF64, Contacts<ffi::F64>, GEARPD_BIND(ffi::F64));
 XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdContactsF32, Contacts<ffi::F32>, GEARPD_BIND(ffi::F32));
@@ -1421,6 +1440,7 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdContactsF32, Contacts<ffi::F32>, GEARPD_BIND
       .Attr<int32_t>("rolling")                                                               \
       .Attr<double>("eps_overlap")                                                            \
       .Attr<double>("eps_friction")                                                           \
+      .Attr<int32_t>("coulomb")                                                               \
       .Attr<int32_t>("frame")                                                                 \
       .Attr<int32_t>("carrier")                                                               \
       .Attr<int32_t>("weighted")
@@ -1472,6 +1492,7 @@ XLA_FFI_DEFINE_HANDLER_SYMBOL(GearpdBlockF32, Block<ffi::F32>, GEARPD_BIND_BLOCK
       .Attr<int32_t>("rolling")                                                               \
       .Attr<double>("eps_overlap")                                                            \
       .Attr<double>("eps_friction")                                                           \
+      .Attr<int32_t>("coulomb")                                                               \
       .Attr<int32_t>("frame")                                                                 \
       .Attr<int32_t>("carrier")                                                               \
       .Attr<int32_t>("weighted")
