@@ -3,7 +3,8 @@
 Importing the package enables JAX's float64 mode (``jax_enable_x64``): verification runs in
 double precision by default; pass ``precision=32`` in a :class:`SimulationConfig` for float32.
 It also appends one XLA:CPU flag to ``XLA_FLAGS`` (measured faster; opt out with
-``GEARPD_KEEP_XLA_FLAGS=1``, see :mod:`gearpd_jax._xla_flags`).
+``GEARPD_KEEP_XLA_FLAGS=1``, see :mod:`gearpd_jax._xla_flags`). The names below are loaded on
+first use, so that ``import gearpd_jax`` (and ``gearpd --help``) does not import JAX.
 
 Public API (all SI units unless a name says otherwise):
 
@@ -35,111 +36,114 @@ Public API (all SI units unless a name says otherwise):
   :func:`read_sweep_csv` rows; :func:`sweep_optimum`: best diameter per speed or load with its
   statistical tie), and :func:`aggregate` (ensemble mean and standard error of result summaries);
 * many cases: :func:`run_cases` (a grid of :func:`simulate` runs, each summary appended to a
-  JSON-lines file, resumable) and :func:`read_cases`;
+  JSON-lines file, resumable; seeds added until a target standard error), :func:`read_cases`
+  and :func:`ensemble_stats` (mean and standard error of each ensemble of seeds);
 * outputs: :func:`write_outputs` (result.json, energy.csv, VTK snapshots),
   :func:`write_vtk` (one legacy-VTK particle snapshot for ParaView).
 """
 
+import os as _os
+import sys as _sys
+
 from . import _xla_flags
 
 _xla_flags.configure()  # before JAX starts its CPU backend; see gearpd_jax/_xla_flags.py
+# float64 by default: JAX reads this when it is imported; if it already was, set it directly
+_os.environ["JAX_ENABLE_X64"] = "1"
+if "jax" in _sys.modules:
+    _sys.modules["jax"].config.update("jax_enable_x64", True)
 
-import jax as _jax  # noqa: E402
+# public name -> (module, name in it)
+_EXPORTS = {
+    "CarrierParams": ("_carrier", "CarrierParams"),
+    "read_cases": ("_cases", "read_cases"),
+    "run_cases": ("_cases", "run_cases"),
+    "ensemble_stats": ("_cases", "ensemble_stats"),
+    "Cavity": ("_cavity", "Cavity"),
+    "SimulationConfig": ("_config", "SimulationConfig"),
+    "AbstractContactLaw": ("_contact", "AbstractContactLaw"),
+    "HertzMindlin": ("_contact", "HertzMindlin"),
+    "LinearSpringDashpot": ("_contact", "LinearSpringDashpot"),
+    "carrier_params_at": ("_carrier_params", "carrier_params_at"),
+    "equivalent_mass": ("_carrier_params", "equivalent_mass"),
+    "mass_eq10": ("_carrier_params", "mass_eq10"),
+    "mass_from_frequencies": ("_carrier_params", "mass_from_frequencies"),
+    "mass_table5": ("_carrier_params", "mass_table5"),
+    "stiffness_from_frequency": ("_carrier_params", "stiffness_from_frequency"),
+    "AbstractExcitation": ("_excitation", "AbstractExcitation"),
+    "ConstantSpeed": ("_excitation", "ConstantSpeed"),
+    "Kinematics": ("_excitation", "Kinematics"),
+    "SineShaker": ("_excitation", "SineShaker"),
+    "GearPair": ("_gear", "GearPair"),
+    "GearExcitation": ("_gear_excitation", "GearExcitation"),
+    "make_gear_excitation": ("_gear_excitation", "make_gear_excitation"),
+    "State": ("_integrate", "State"),
+    "energies": ("_integrate", "energies"),
+    "initial_state": ("_integrate", "initial_state"),
+    "run_blocks": ("_integrate", "run_blocks"),
+    "step": ("_integrate", "step"),
+    "Material": ("_materials", "Material"),
+    "damping_beta": ("_materials", "damping_beta"),
+    "hertz_contact_time": ("_materials", "hertz_contact_time"),
+    "hertz_peak_force": ("_materials", "hertz_peak_force"),
+    "hertz_peak_overlap": ("_materials", "hertz_peak_overlap"),
+    "iso_stiffness": ("_mesh_stiffness", "iso_stiffness"),
+    "mean_mesh_stiffness": ("_mesh_stiffness", "mean_mesh_stiffness"),
+    "mesh_stiffness": ("_mesh_stiffness", "mesh_stiffness"),
+    "Model": ("_model", "Model"),
+    "write_outputs": ("_io", "write_outputs"),
+    "write_vtk": ("_io", "write_vtk"),
+    "aggregate": ("_plot", "aggregate"),
+    "plot_carrier_params": ("_plot", "plot_carrier_params"),
+    "plot_collision_counts": ("_plot", "plot_collision_counts"),
+    "plot_damping_effect": ("_plot", "plot_damping_effect"),
+    "plot_dissipation_history": ("_plot", "plot_dissipation_history"),
+    "plot_design_map": ("_plot", "plot_design_map"),
+    "plot_dissipation_split": ("_plot", "plot_dissipation_split"),
+    "plot_dissipation_sweep": ("_plot", "plot_dissipation_sweep"),
+    "plot_gear_dynamics": ("_plot", "plot_gear_dynamics"),
+    "plot_load_classes": ("_plot", "plot_load_classes"),
+    "plot_mesh_stiffness": ("_plot", "plot_mesh_stiffness"),
+    "plot_particle_bed": ("_plot", "plot_particle_bed"),
+    "plot_particle_snapshots": ("_plot", "plot_particle_snapshots"),
+    "plot_search": ("_plot", "plot_search"),
+    "plot_sweep_table": ("_plot", "plot_sweep_table"),
+    "read_sweep_csv": ("_plot", "read_sweep_csv"),
+    "sweep_optimum": ("_plot", "sweep_optimum"),
+    "particle_count": ("_packing", "particle_count"),
+    "random_packing": ("_packing", "random_packing"),
+    "LOAD_CLASSES": ("_torsional", "LOAD_CLASSES"),
+    "TorsionalParams": ("_torsional", "TorsionalParams"),
+    "TorsionalSolution": ("_torsional", "TorsionalSolution"),
+    "load_torque": ("_torsional", "load_torque"),
+    "torsional_preset": ("_torsional", "preset"),
+    "solve_torsional": ("_torsional", "solve_torsional"),
+    "steady_metrics": ("_torsional", "steady_metrics"),
+    "SimulationResult": ("_simulate", "SimulationResult"),
+    "allocate_pairs": ("_simulate", "allocate_pairs"),
+    "build": ("_simulate", "build"),
+    "shared_step": ("_simulate", "shared_step"),
+    "simulate": ("_simulate", "simulate"),
+    "Stationarity": ("_steady", "Stationarity"),
+    "per_cycle_series": ("_steady", "per_cycle_series"),
+    "stationarity": ("_steady", "stationarity"),
+}
 
-_jax.config.update("jax_enable_x64", True)
-
-from ._carrier import CarrierParams as CarrierParams  # noqa: E402
-from ._cases import read_cases as read_cases, run_cases as run_cases  # noqa: E402
-from ._cavity import Cavity as Cavity  # noqa: E402
-from ._config import SimulationConfig as SimulationConfig  # noqa: E402
-from ._contact import (  # noqa: E402
-    AbstractContactLaw as AbstractContactLaw,
-    HertzMindlin as HertzMindlin,
-    LinearSpringDashpot as LinearSpringDashpot,
-)
-from ._carrier_params import (  # noqa: E402
-    carrier_params_at as carrier_params_at,
-    equivalent_mass as equivalent_mass,
-    mass_eq10 as mass_eq10,
-    mass_from_frequencies as mass_from_frequencies,
-    mass_table5 as mass_table5,
-    stiffness_from_frequency as stiffness_from_frequency,
-)
-from ._excitation import (  # noqa: E402
-    AbstractExcitation as AbstractExcitation,
-    ConstantSpeed as ConstantSpeed,
-    Kinematics as Kinematics,
-    SineShaker as SineShaker,
-)
-from ._gear import GearPair as GearPair  # noqa: E402
-from ._gear_excitation import (  # noqa: E402
-    GearExcitation as GearExcitation,
-    make_gear_excitation as make_gear_excitation,
-)
-from ._integrate import (  # noqa: E402
-    State as State,
-    energies as energies,
-    initial_state as initial_state,
-    run_blocks as run_blocks,
-    step as step,
-)
-from ._materials import (  # noqa: E402
-    Material as Material,
-    damping_beta as damping_beta,
-    hertz_contact_time as hertz_contact_time,
-    hertz_peak_force as hertz_peak_force,
-    hertz_peak_overlap as hertz_peak_overlap,
-)
-from ._mesh_stiffness import (  # noqa: E402
-    iso_stiffness as iso_stiffness,
-    mean_mesh_stiffness as mean_mesh_stiffness,
-    mesh_stiffness as mesh_stiffness,
-)
-from ._model import Model as Model  # noqa: E402
-from ._io import (  # noqa: E402
-    write_outputs as write_outputs,
-    write_vtk as write_vtk,
-)
-from ._plot import (  # noqa: E402
-    aggregate as aggregate,
-    plot_carrier_params as plot_carrier_params,
-    plot_collision_counts as plot_collision_counts,
-    plot_damping_effect as plot_damping_effect,
-    plot_dissipation_history as plot_dissipation_history,
-    plot_design_map as plot_design_map,
-    plot_dissipation_split as plot_dissipation_split,
-    plot_dissipation_sweep as plot_dissipation_sweep,
-    plot_gear_dynamics as plot_gear_dynamics,
-    plot_load_classes as plot_load_classes,
-    plot_mesh_stiffness as plot_mesh_stiffness,
-    plot_particle_bed as plot_particle_bed,
-    plot_particle_snapshots as plot_particle_snapshots,
-    plot_search as plot_search,
-    plot_sweep_table as plot_sweep_table,
-    read_sweep_csv as read_sweep_csv,
-    sweep_optimum as sweep_optimum,
-)
-from ._packing import particle_count as particle_count, random_packing as random_packing  # noqa: E402
-from ._torsional import (  # noqa: E402
-    LOAD_CLASSES as LOAD_CLASSES,
-    TorsionalParams as TorsionalParams,
-    TorsionalSolution as TorsionalSolution,
-    load_torque as load_torque,
-    preset as torsional_preset,  # noqa: F401 (public alias)
-    solve_torsional as solve_torsional,
-    steady_metrics as steady_metrics,
-)
-from ._simulate import (  # noqa: E402
-    SimulationResult as SimulationResult,
-    allocate_pairs as allocate_pairs,
-    build as build,
-    shared_step as shared_step,
-    simulate as simulate,
-)
-from ._steady import (  # noqa: E402
-    Stationarity as Stationarity,
-    per_cycle_series as per_cycle_series,
-    stationarity as stationarity,
-)
-
+__all__ = sorted(_EXPORTS)
 __version__ = "0.1.0"
+
+
+def __getattr__(name):
+    try:
+        mod, attr = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'gearpd_jax' has no attribute {name!r}") from None
+    import importlib  # noqa: PLC0415
+
+    value = getattr(importlib.import_module(f".{mod}", __name__), attr)
+    globals()[name] = value  # later look-ups skip this function
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_EXPORTS))

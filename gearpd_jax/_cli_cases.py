@@ -37,6 +37,14 @@ def add_subparsers(sub) -> None:
     g.add_argument("--seeds", type=int, default=2, help="packing seeds 0 … n−1 per case" + _D)
     g.add_argument("--seed-list", default=None, help="these seeds instead, a,b,c (one process per "
                    "list on a multi-core machine, each with its own --out)")
+    g.add_argument("--target-stderr", type=float, default=None, metavar="REL",
+                   help="add seeds to each case (the next unused ones, up to --max-seeds) until "
+                   "the standard error of its mean dissipation per cycle is below REL × the mean, "
+                   "e.g. 0.1 (default: the --seeds given, no more)")
+    g.add_argument("--max-seeds", type=int, default=32,
+                   help="the most seeds a case tries with --target-stderr" + _D)
+    g.add_argument("--max-cases", type=int, default=None, help="run a grid of more cases than "
+                   "1000 (the default limit, against a mistyped range)")
     g.add_argument("--periods", type=float, default=None, help="measured window in mesh periods of "
                    "a 24-tooth gear at each case's speed (overrides --duration; default: --duration)")
     c = p.add_argument_group("every case (as `gearpd simulate`)")
@@ -75,7 +83,7 @@ def add_subparsers(sub) -> None:
 
 def grid_configs(args) -> list:
     """The grid's :class:`SimulationConfig` objects (all validated): ``ValueError`` naming the option."""
-    from optimize._cli import parse_range
+    from optimize._cli import check_grid_size, parse_range
 
     from ._config import SimulationConfig
 
@@ -95,6 +103,12 @@ def grid_configs(args) -> list:
         if args.seeds < 1:
             raise ValueError(f"--seeds: expected a positive integer, got {args.seeds}")
         seeds = list(range(args.seeds))
+    check_grid_size(len(ds) * len(rpms) * len(lcs) * len(seeds), args.max_cases)
+    if args.target_stderr is not None and not (0 < args.target_stderr < 1):
+        raise ValueError(f"--target-stderr: expected a relative standard error in (0, 1), got "
+                         f"{args.target_stderr}")
+    if args.max_seeds < 1:
+        raise ValueError(f"--max-seeds: expected a positive integer, got {args.max_seeds}")
     if args.periods is not None and not args.periods > 0:
         raise ValueError(f"--periods: expected a positive number of mesh periods, got {args.periods}")
     base = SimulationConfig.from_toml(args.config).to_dict() if args.config else {}
@@ -132,12 +146,11 @@ def _figure(kind, rows, carrier: bool):
         return _plot.plot_collision_counts(rows)
     if kind == "split":
         return _plot.plot_dissipation_split(rows)
-    if kind == "diameter":
-        return _plot.plot_dissipation_sweep(rows, x="diameter_mm", by="load_class",
-                                            title="dissipation vs diameter")
-    if kind == "speed":
-        return _plot.plot_dissipation_sweep(rows, x="rpm", by="diameter_mm",
-                                            title="dissipation vs speed")
+    if kind in ("diameter", "speed"):  # one curve per value of every other grid dimension
+        x = "diameter_mm" if kind == "diameter" else "rpm"
+        by = tuple(k for k in ("diameter_mm", "rpm", "load_class")
+                   if k != x and len({r[k] for r in rows}) > 1) or None
+        return _plot.plot_dissipation_sweep(rows, x=x, by=by, title=f"dissipation vs {kind}")
     hist = [r for r in rows if "history" in r]
     if not hist:
         raise ValueError("--figure: history needs rows run with --history")
@@ -147,23 +160,31 @@ def _figure(kind, rows, carrier: bool):
 
 def run_cases_cmd(args) -> int:
     configs = grid_configs(args)  # every input checked before anything runs
-    if args.plot is not None:
-        from optimize._cli import check_plot_path
+    from ._outputs import check_out_file, check_plot_path
 
+    check_out_file(args.out, "cases")
+    if args.plot is not None:
         check_plot_path(args.plot)
         if args.figure == "damping" and not any(c.carrier for c in configs):
             raise ValueError("--figure: damping needs --carrier")
         if args.figure == "history" and not args.history:
             raise ValueError("--figure: history needs --history")
-    from ._cases import read_cases, run_cases
+        points = {(c.rpm, c.load_class) for c in configs}
+        if args.figure in ("collisions", "split") and len(points) > 1:
+            raise ValueError(f"--figure: {args.figure} draws one operating point against the "
+                             f"diameter; this grid has {len(points)} (speed, load class) pairs: "
+                             "run one speed and load class, or use --figure diameter")
+    from ._cases import ensemble_stats, read_cases, run_cases
 
     print(f"gearpd: {len(configs)} case(s) → {args.out}", file=sys.stderr)
     rows = run_cases(configs, out=args.out, progress=not args.no_progress,
                      history=(lambda c: True) if args.history else None,
-                     share_settle=args.share_settle)
-    print(f"gearpd: {len(rows)} case(s) in {args.out} ({len(configs) - len(rows)} skipped)",
-          file=sys.stderr)
+                     share_settle=args.share_settle, target_stderr=args.target_stderr,
+                     max_seeds=args.max_seeds)
+    print(f"gearpd: {len(rows)} row(s) in {args.out}", file=sys.stderr)
     _print_rows(rows)
+    if args.target_stderr is not None:
+        _print_ensembles(ensemble_stats(rows, args.target_stderr), args.target_stderr)
     if args.plot is not None:
         import matplotlib
 
@@ -177,8 +198,9 @@ def run_cases_cmd(args) -> int:
     return 0
 
 
-def _print_rows(rows, file=sys.stdout) -> None:
+def _print_rows(rows, file=None) -> None:
     """One line per case: the grid values, N, the dissipation (J) and De when there is one."""
+    file = file or sys.stdout
     print(" d (mm)    rpm class seed     N  dissipated (J)  per mesh cycle (J)  collisions      De (%)"
           "  settle (s)  steady", file=file)
     for r in rows:
@@ -190,6 +212,18 @@ def _print_rows(rows, file=sys.stdout) -> None:
               f"{sum(r['collisions'].values()):10d}  {100 * de if de is not None else float('nan'):10.2f}"
               f"  {r.get('settle_s', float('nan')):10.4g}  {_steady_word(r.get('steady', 'n/a'))}",
               file=file)
+
+
+def _print_ensembles(stats, target, file=None) -> None:
+    """One line per case: its seeds, the mean and s.e. of the dissipation per cycle, the target."""
+    file = file or sys.stdout
+    print(f" d (mm)    rpm class seeds  mean per cycle (J)  s.e. (%)  target {100 * target:g} %",
+          file=file)
+    for g in stats:
+        c = g["config"]
+        print(f"{c['diameter_mm']:7g} {c['rpm']:6g} {c['load_class']:5d} {g['n']:5d}  "
+              f"{g['mean']:18.4e}  {100 * g['rel_stderr']:8.3g}  "
+              f"{'met' if g['converged'] else 'NOT met'}", file=file)
 
 
 def _steady_word(v) -> str:

@@ -7,7 +7,9 @@ import sys
 
 from ._config import settle_arg
 
-from optimize._cli import check_plot_path, default_excitation, parse_range, print_result
+from optimize._cli import check_grid_size, default_excitation, parse_range, print_result
+
+from ._outputs import check_out_file, check_plot_path
 
 
 def run_sweep(args) -> int:
@@ -15,6 +17,8 @@ def run_sweep(args) -> int:
 
     rpms = parse_range(args.rpm, "--rpm")
     ds = parse_range(args.diameters_mm, "--diameters-mm")
+    check_grid_size(len(rpms) * len(ds), args.max_cases)
+    check_out_file(args.out, "sweep")
     if args.plot is not None:
         check_plot_path(args.plot)
     cfg = {}
@@ -24,23 +28,43 @@ def run_sweep(args) -> int:
         rows = sweep(args.out, rpms, ds, fill=args.fill, restitution=args.restitution,
                      load_class=args.load_class, excitation=args.excitation or default_excitation(),
                      holes=args.holes, seeds=args.seeds, settle=args.settle, duration=args.duration,
-                     config=cfg, progress=not args.no_progress, batch=not args.no_batch)
+                     config=cfg, progress=not args.no_progress, batch=not args.no_batch,
+                     target_stderr=args.target_stderr, max_seeds=args.max_seeds)
     except ValueError as e:
         name, _, rest = str(e).partition(":")
         flag = {"rpm": "--rpm", "diameters_mm": "--diameters-mm", "seeds": "--seeds",
                 "fill": "--fill", "restitution": "--restitution", "holes": "--holes",
-                "load_class": "--load-class", "duration": "--duration", "settle": "--settle"}.get(name)
+                "load_class": "--load-class", "duration": "--duration", "settle": "--settle",
+                "target_stderr": "--target-stderr", "max_seeds": "--max-seeds"}.get(name)
         raise ValueError(f"{flag}:{rest}" if flag else str(e)) from None
     print(f"gearpd: {len(rows)} case(s) computed, written to {args.out}", file=sys.stderr)
-    if args.plot is not None:
-        from ._plot import plot_sweep_table, read_sweep_csv
+    from ._plot import plot_sweep_table, read_sweep_csv
+    from ._sweep import final_rows
 
-        done = [r for r in read_sweep_csv(args.out) if r.get("load_class") == args.load_class]
+    if args.target_stderr is not None:
+        _print_target(final_rows(read_sweep_csv(args.out)), set(rpms), set(ds), args)
+    if args.plot is not None:
+        done = [r for r in final_rows(read_sweep_csv(args.out))
+                if r.get("load_class") == args.load_class]
         fig = plot_sweep_table(done, x="diameter_mm", by="rpm",
                                title=f"dissipation per mesh period, load class {args.load_class}")
         fig.savefig(args.plot, dpi=120)
         print(f"gearpd: figure written to {args.plot}", file=sys.stderr)
     return 0
+
+
+def _print_target(rows, rpms, ds, args, file=None) -> None:
+    """Per case of this sweep: the seeds its final ensemble has and its relative s.e."""
+    file = file or sys.stdout
+    print(f"    rpm  d (mm)  seeds  per cycle (J)  s.e. (%)  target {100 * args.target_stderr:g} %",
+          file=file)
+    for r in rows:
+        if r["rpm"] not in rpms or r["diameter_mm"] not in ds or r["load_class"] != args.load_class:
+            continue
+        mean, se = r.get("dissipated_per_cycle_J"), r.get("stderr_per_cycle_J")
+        rel = se / abs(mean) if mean and se is not None else float("inf")
+        print(f"{r['rpm']:7g} {r['diameter_mm']:7g} {int(r['seeds']):6d}  {mean or float('nan'):13.4e}"
+              f"  {100 * rel:8.3g}  {'met' if rel <= args.target_stderr else 'NOT met'}", file=file)
 
 
 def run_optimize(args) -> int:
@@ -77,11 +101,19 @@ def add_subparsers(subparsers) -> None:
                     help="auto (settle until stationary, one pilot run per speed) or a settling "
                          "time, s" + _D)
     sw.add_argument("--seeds", type=int, default=2, help="ensemble size" + _D)
+    sw.add_argument("--target-stderr", type=float, default=None, metavar="REL",
+                    help="re-run a case with more seeds (up to --max-seeds) until the standard "
+                         "error of its mean dissipation per cycle is below REL × the mean, e.g. "
+                         "0.1 (default: --seeds only)")
+    sw.add_argument("--max-seeds", type=int, default=32,
+                    help="the largest ensemble --target-stderr grows a case to" + _D)
     sw.add_argument("--holes", type=int, default=1, help="1 or the gear's 8 holes" + _D)
     sw.add_argument("--excitation", default=None, help="gear (default), sine or none")
     sw.add_argument("--hole-depth-mm", type=float, default=None,
                     help="hole depth (mm; default: the paper's 30 mm)")
     sw.add_argument("--out", required=True, help="CSV file (appended; resumed if it exists)")
+    sw.add_argument("--max-cases", type=int, default=None, help="run a sweep of more (rpm, "
+                    "diameter) cases than 1000 (the default limit, against a mistyped range)")
     sw.add_argument("--plot", metavar="FILE.png", default=None,
                     help="draw the CSV's rows of this load class: dissipation per mesh period vs "
                          "diameter, one curve per speed (gearpd_jax.plot_sweep_table)")

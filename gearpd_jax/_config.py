@@ -16,6 +16,8 @@ from typing import Any
 FRAMES = ("full", "paper")
 EXCITATIONS = ("none", "sine", "gear")
 LAWS = ("hertz", "linear")
+# Coulomb cap of the tangential spring (gearpd_jax._contact.COULOMB_FORMS; kept here jax-free)
+TANGENTIAL = ("trial", "liggghts")
 GEAR_PRESETS = ("physical", "xiao2016")
 PRECISIONS = (64, 32)
 LOAD_CLASSES = (1, 2, 3, 4, 5, 6, 7)
@@ -64,6 +66,11 @@ class SimulationConfig:
             None: the paper's values at this speed.
         overlap_smoothing (m), friction_smoothing (-): smoothing scales of the contact switch
             and of the Coulomb (and rolling-torque) limit; 0 gives the sharp law.
+        tangential: the Coulomb cap of the tangential spring–dashpot (the contact law's
+            ``coulomb``, see :mod:`gearpd_jax._contact`): ``trial`` (default: the whole trial
+            force −k_t ξ − γ_t v_t capped at μ max(F_n, 0)) or ``liggghts`` (LIGGGHTS
+            ``tangential history``: the spring force −k_t ξ capped at μ|F_n|, the damping
+            −γ_t v_t added only while sticking).
     """
 
     diameter_mm: float = 3.0
@@ -102,6 +109,7 @@ class SimulationConfig:
     carrier_damping: float | None = None
     overlap_smoothing: float = 0.0
     friction_smoothing: float = 1e-3
+    tangential: str = "trial"
     gravity: float = 9.81
 
     def __post_init__(self):
@@ -212,7 +220,7 @@ def validate(c: SimulationConfig) -> None:
     _num("sine_accel", c.sine_accel, 0)
     _num("sine_freq", c.sine_freq, 0)
     _num("hole_angle_deg", c.hole_angle_deg)
-    _num("duration", c.duration, 0)
+    _num("duration", c.duration, 0, lo_open=True)
     if isinstance(c.settle, str):
         if c.settle != "auto":
             raise ValueError(f"settle: expected 'auto' or a time in s, got {c.settle!r}")
@@ -235,4 +243,6 @@ def validate(c: SimulationConfig) -> None:
         _num("carrier_damping", c.carrier_damping, 0)
     _num("overlap_smoothing", c.overlap_smoothing, 0)
     _num("friction_smoothing", c.friction_smoothing, 0)
+    if c.tangential not in TANGENTIAL:
+        raise ValueError(f"tangential: unknown Coulomb form {c.tangential!r}; expected one of {TANGENTIAL}")
     _num("gravity", c.gravity)

@@ -607,3 +607,25 @@ def evaluate_design(spec: DesignSpec, diameter_mm, fill, restitution, friction=N
     return Evaluation(x, float(per_cycle(prep, mean)), float(per_cycle(prep, se)), mean,
                       tot.tolist(), n_eff, prep.model.n, capped, n_req, prep.settle_s, st.steady,
                       st.to_dict())
+
+
+def evaluate_to_target(spec: DesignSpec, diameter_mm, fill, restitution, friction=None, *,
+                       target_stderr: float, max_seeds: int = 32) -> Evaluation:
+    """:func:`evaluate_design`, again with more seeds (0 … n−1, n from 1/√n scaling, at most
+    ``max_seeds``; each ensemble run whole) until the standard error of the mean dissipation per
+    cycle is at most ``target_stderr`` × the mean (``len(result.per_seed_J)`` seeds)."""
+    if not (math.isfinite(target_stderr) and target_stderr > 0):
+        raise ValueError(f"target_stderr: expected a positive relative standard error, got "
+                         f"{target_stderr!r}")
+    n = len(spec.seeds)
+    if not (isinstance(max_seeds, int) and max_seeds >= n):
+        raise ValueError(f"max_seeds: expected an integer ≥ the {n} seeds of spec, got {max_seeds!r}")
+    while True:
+        ev = evaluate_design(spec, diameter_mm, fill, restitution, friction)
+        mean, se = ev.dissipated_per_cycle_J, ev.stderr_per_cycle_J
+        rel = se / abs(mean) if mean and math.isfinite(se) else math.inf
+        if rel <= target_stderr or n >= max_seeds:
+            return ev
+        n = min(max_seeds, max(n + 1, math.ceil(n * (rel / target_stderr) ** 2)
+                               if math.isfinite(rel) else 2 * n))
+        spec = dataclasses.replace(spec, seeds=tuple(range(n)))

@@ -466,7 +466,8 @@ def aggregate(rows, x: str, value, by: str | None = None) -> dict:
         rows: result summaries (``SimulationResult.summary`` dicts, or results).
         x: the key on the abscissa (e.g. ``"diameter_mm"``).
         value: a (dotted) key or a callable ``row -> float``.
-        by: the key that separates the curves (None: one curve).
+        by: the key that separates the curves (None: one curve), or a tuple of keys (a curve
+            per combination; the group is then the tuple of values).
 
     Returns:
         ``{group: {"x": (k,), "mean": (k,), "stderr": (k,), "n": (k,)}}`` with numpy arrays
@@ -475,7 +476,8 @@ def aggregate(rows, x: str, value, by: str | None = None) -> dict:
     fn = value if callable(value) else (lambda r: _get(r, value))
     groups: dict = {}
     for r in _rows_of(rows):
-        g = None if by is None else _get(r, by)
+        g = (None if by is None else tuple(_get(r, k) for k in by) if isinstance(by, (tuple, list))
+             else _get(r, by))
         groups.setdefault(g, {}).setdefault(float(_get(r, x)), []).append(float(fn(r)))
     out = {}
     for g in sorted(groups, key=lambda v: (v is None, v)):
@@ -498,6 +500,8 @@ def _label(key):
 def _group_label(by, g):
     if by is None:
         return None
+    if isinstance(by, (tuple, list)):
+        return ", ".join(_group_label(k, v) for k, v in zip(by, g))
     if by == "diameter_mm":
         return f"{g:g} mm"
     if by == "rpm":
@@ -604,7 +608,9 @@ def plot_dissipation_sweep(rows, *, x: str = "diameter_mm", by: str | None = Non
     Args:
         rows: result summaries (or results).
         x: abscissa key (``"diameter_mm"``, ``"rpm"``, …).
-        by: key separating the curves (``"load_class"``, ``"diameter_mm"``, ``"rpm"``, …).
+        by: key separating the curves (``"load_class"``, ``"diameter_mm"``, ``"rpm"``, …), or a
+            tuple of keys (one curve per combination). Rows that differ in anything else that
+            was varied are averaged into one point, so pass every varied key but ``x``.
         quantity: ``"total"`` (J over the measured window) or ``"per_cycle"`` (J per mesh
             period, ``dissipated_per_cycle_J``).
         paper: shade the paper's optimum band (4–5 mm) when ``x`` is the diameter.
@@ -636,12 +642,24 @@ def plot_dissipation_sweep(rows, *, x: str = "diameter_mm", by: str | None = Non
 
 
 def read_sweep_csv(path) -> list[dict]:
-    """Rows of a ``gearpd sweep`` CSV with numbers parsed (``None`` for empty cells)."""
+    """Rows of a ``gearpd sweep`` CSV with numbers parsed (``None`` for empty cells). A case that
+    appears twice (the same key columns) is kept once, with a ``UserWarning``."""
     import csv
+    import warnings
 
-    out = []
+    from ._sweep import _key
+
+    out, seen, dropped = [], set(), 0
     with open(path, newline="") as fh:
         for row in csv.DictReader(fh):
+            try:
+                key = _key(row)
+            except (KeyError, TypeError, ValueError):  # an unfinished last line
+                key = tuple(row.items())
+            if key in seen:
+                dropped += 1
+                continue
+            seen.add(key)
             parsed = {}
             for k, v in row.items():
                 try:
@@ -649,6 +667,9 @@ def read_sweep_csv(path) -> list[dict]:
                 except ValueError:
                     parsed[k] = v
             out.append(parsed)
+    if dropped:
+        warnings.warn(f"read_sweep_csv: {dropped} duplicate row(s) dropped from {path} (the same "
+                      "case written twice); the first of each is kept", UserWarning, stacklevel=2)
     return out
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import sys
 import time
 
@@ -82,6 +83,55 @@ def time_step_bounds(cfg: SimulationConfig, v_char: float) -> tuple[float, float
     return default, safe, tc
 
 
+# Memory of a run on the CPU, measured (peak RSS of `gearpd simulate`, 456–29 160 particles):
+# the JAX runtime and the compiled programs, then about 6.5 kB per particle (state, pair list,
+# contact histories, the program's temporaries); the estimate rounds both up.
+MEMORY_BASE_BYTES = 1.2 * 2**30
+MEMORY_PER_PARTICLE_BYTES = 8 * 2**10
+
+
+def available_memory() -> int | None:
+    """Bytes of memory this machine can still give a run (``MemAvailable``), None if unknown."""
+    try:
+        with open("/proc/meminfo") as fh:
+            for line in fh:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        return os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return None
+
+
+def estimate(cfg: SimulationConfig) -> dict:
+    """What a case will cost, from its configuration alone (nothing is allocated): the particle
+    count, the estimated peak memory (bytes), the time step (s) and the steps of the settle (at
+    most, for ``"auto"``) and of the measured window."""
+    r = cfg.diameter_mm * 0.5e-3
+    n = particle_count(2 * r, cfg.fill, cfg.hole_diameter_mm * 0.5e-3, cfg.hole_depth_mm * 1e-3,
+                       cfg.bed_fraction)
+    dt = cfg.dt if cfg.dt is not None else time_step_bounds(cfg, characteristic_speed(cfg))[0]
+    settle = cfg.settle_max if cfg.auto_settle else cfg.settle
+    return {"n_particles": n, "memory_bytes": MEMORY_BASE_BYTES + MEMORY_PER_PARTICLE_BYTES * n,
+            "dt_s": dt, "settle_steps": math.ceil(settle / dt),
+            "measure_steps": max(1, round(cfg.duration / dt))}
+
+
+def check_size(cfg: SimulationConfig, available: int | None = None) -> dict:
+    """:func:`estimate`, and a ``ValueError`` naming ``diameter_mm`` when the case needs more
+    memory than ``available`` (default: :func:`available_memory`)."""
+    est = estimate(cfg)
+    avail = available if available is not None else available_memory()
+    if avail is not None and est["memory_bytes"] > avail:
+        raise ValueError(
+            f"diameter_mm: {cfg.diameter_mm:g} mm at fill {cfg.fill:g} gives {est['n_particles']:,} "
+            f"spheres, an estimated {est['memory_bytes'] / 2**30:.1f} GiB of memory; this machine "
+            f"has {avail / 2**30:.1f} GiB available (larger spheres or a lower --fill)")
+    return est
+
+
 MAX_REBUILD_EVERY = 100  # the longest pair-list cadence build() picks, steps
 TABLE_MARGIN_STEPS = 25000  # steps a gear table covers beyond settle + duration (> a chunk)
 
@@ -129,8 +179,11 @@ def dtype_of(cfg: SimulationConfig):
     return jnp.float64 if cfg.precision == 64 else jnp.float32
 
 
-def build(cfg: SimulationConfig, n_particles: int | None = None):
+def build(cfg: SimulationConfig, n_particles: int | None = None, stage=None):
     """Model and initial positions for a configuration (host side, validated, no compilation).
+
+    ``stage``: optional callable, told each host-side stage as it starts (the packing, the gear
+    model's torsional solve).
 
     Returns:
         (model, positions (N, 3) numpy array in m, info dict with dt bounds and v_char).
@@ -150,8 +203,13 @@ def build(cfg: SimulationConfig, n_particles: int | None = None):
             f"dt: {cfg.dt:.3g} s is too large for the contact stiffness (contact time "
             f"{tc:.3g} s at {v_char:.2g} m/s); the largest safe value is {dt_safe:.3g} s"
         )
+    stage = stage or (lambda text, part=None: None)
+    stage(f"packing {n} spheres of {cfg.diameter_mm:g} mm", "packing")
     pos = random_packing(n, r, hole_r, depth, seed=cfg.seed)
     carrier = carrier_params(cfg)
+    if cfg.excitation == "gear":
+        stage(f"gear model ({cfg.gear_preset} preset, load class {cfg.load_class}, "
+              f"{cfg.rpm:g} rpm: torsional solve)", "gear_model")
     dt = cfg.dt if cfg.dt is not None else dt_default
     # A run is whole chunks: cover a default chunk more, so that simulate's rounding up does not
     # solve the gear's torsional model a second time (cover_excitation).
@@ -166,6 +224,7 @@ def build(cfg: SimulationConfig, n_particles: int | None = None):
         overlap_smoothing=float(cfg.overlap_smoothing),
         friction_smoothing=float(cfg.friction_smoothing),
         rolling=cfg.rolling_friction > 0,
+        coulomb=cfg.tangential,
     )
     f = lambda x: jnp.asarray(x, dtype)  # noqa: E731
     model = Model(
@@ -213,13 +272,11 @@ def shared_step(configs) -> tuple[float, int]:
 
 
 def _pair_count(pos, cutoff: float) -> int:
-    """Pairs i < j closer than ``cutoff`` (host-side numpy, rows in chunks)."""
+    """Pairs i < j closer than ``cutoff`` (host side, a k-d tree: O(N log N) time, O(N) memory)."""
+    from scipy.spatial import cKDTree  # noqa: PLC0415 (a dependency of JAX)
+
     p = np.asarray(jax.lax.stop_gradient(pos), float)
-    c2, total = cutoff * cutoff, 0
-    for a in range(0, p.shape[0], 512):
-        d2 = np.sum((p[a:a + 512, None, :] - p[None, :, :]) ** 2, axis=-1)
-        total += int(np.count_nonzero(d2 < c2))
-    return (total - p.shape[0]) // 2
+    return len(cKDTree(p).query_pairs(cutoff, output_type="ndarray"))
 
 
 def allocate_pairs(model: Model, pos, extra_capacity: int = 0, old=None, min_per_particle: int = 7):
@@ -278,20 +335,25 @@ class _Runner:
         self.compile_time = 0.0
         self.reruns = {"overflow": 0, "skin": 0}
 
-    def _fn(self, model, state):
-        key = (jax.tree.structure((model, state)), _leaf_avals((model, state)), self.blocks)
+    def _fn(self, model, state, blocks):
+        key = (jax.tree.structure((model, state)), _leaf_avals((model, state)), blocks)
         if key not in _COMPILED:
             t0 = time.perf_counter()
-            lowered = jax.jit(run_blocks, static_argnums=(2,)).lower(model, state, self.blocks)
+            lowered = jax.jit(run_blocks, static_argnums=(2,)).lower(model, state, blocks)
             if len(_COMPILED) >= _COMPILED_MAX:
                 _COMPILED.pop(next(iter(_COMPILED)))
             _COMPILED[key] = lowered.compile()
             self.compile_time += time.perf_counter() - t0
         return _COMPILED[key]
 
-    def chunk(self, state: State, extra_capacity: list) -> tuple[State, object]:
+    def chunk(self, state: State, extra_capacity: list, steps: int | None = None
+              ) -> tuple[State, object]:
+        """One chunk: ``self.blocks`` pair-list blocks, or the fewest whole blocks that cover
+        ``steps`` (a measured window's last, partial chunk)."""
         while True:
-            fn = self._fn(self.model, state)
+            m = self.model.rebuild_every
+            blocks = self.blocks if steps is None else min(self.blocks, max(1, math.ceil(steps / m)))
+            fn = self._fn(self.model, state, blocks)
             new, rec = fn(self.model, state)
             led = new.ledger
             if bool(led.overflow):
@@ -303,13 +365,17 @@ class _Runner:
                                        min_per_particle=0)
                 state = eqx.tree_at(lambda s: s.pairs, state, pairs)
                 continue
-            if bool(led.skin_violation):
+            # A rebuild checks the block before it: the chunk's last block is checked here (else
+            # its path reaches the next chunk, whose re-runs cannot clear it).
+            if bool(led.skin_violation) or bool(_pairs.skin_violated(
+                    new.pairs, self.model.skin, self.model.occupancy)):
                 m = self.model.rebuild_every
                 if m == 1:
                     raise FloatingPointError(
                         f"particles moved more than half the pair-list skin in one step at "
                         f"t = {float(state.t):.4g} s: speeds are far beyond the design; lower dt")
-                self.model = eqx.tree_at(lambda mm: mm.rebuild_every, self.model, max(1, m // 2))
+                # rebuild_every is a static field (not a leaf): eqx.tree_at cannot set it
+                self.model = dataclasses.replace(self.model, rebuild_every=max(1, m // 2))
                 self.blocks *= 2
                 self.reruns["skin"] += 1
                 self.log(f"skin violated at t = {float(state.t):.4g} s: re-running the chunk "
@@ -326,6 +392,7 @@ class _Runner:
                     f"overlap reached {100 * float(led.max_overlap_ratio):.1f} % of the effective "
                     f"radius by t = {float(new.t):.4g} s: dt is too large for the contact "
                     f"stiffness or the impacts are faster than designed; lower dt")
+            self.last_steps = blocks * self.model.rebuild_every
             return new, rec
 
 
@@ -397,9 +464,20 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
     Returns:
         :class:`SimulationResult`; ``summary`` holds energies in J, times in s.
     """
+    t_start = time.perf_counter()
     cfg = config if config is not None else SimulationConfig()
     log = log or (lambda msg: print(f"gearpd: {msg}", file=sys.stderr))
-    model, pos, info = build(cfg)
+    stage = _Stages(log if progress else None, t_start)
+    est = check_size(cfg)  # before anything is allocated
+    if progress:
+        stage(f"{est['n_particles']:,} spheres of {cfg.diameter_mm:g} mm, about "
+              f"{est['memory_bytes'] / 2**30:.1f} GiB, dt {est['dt_s']:.3g} s: "
+              + (f"settle until steady (at most {est['settle_steps']:,} steps)" if cfg.auto_settle
+                 else f"settle {est['settle_steps']:,} steps")
+              + f", measure {est['measure_steps']:,} steps ("
+              f"{est['n_particles'] * (est['settle_steps'] + est['measure_steps']):.2g} "
+              "particle-steps at most)")
+    model, pos, info = build(cfg, stage=stage)
     vel0 = angvel0 = None
     if start is not None:
         pos, vel0, angvel0 = _check_start(model, start)
@@ -422,37 +500,46 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
         settle_chunks, bpc = _steps_to_chunks(max(1, round(cfg.settle / dt)), m, max_blocks)
         if cfg.settle == 0:
             settle_chunks = 0
-    meas_chunks = max(1, math.ceil(max(1, round(cfg.duration / dt)) / (bpc * m)))
-    # The run is whole chunks, so it can outlast settle + duration by up to a chunk; a gear table
-    # must cover every step (its held end values would freeze the gear for the tail).
-    model = cover_excitation(model, cfg, (settle_chunks + meas_chunks) * bpc * m * dt)
-    t_wall0 = time.perf_counter()
+    # The measured window: the asked duration in whole pair-list blocks (its last chunk may be
+    # shorter than the others); the summary's duration_s is what was measured.
+    meas_target = max(1, round(cfg.duration / dt))
+    meas_chunks = math.ceil(meas_target / (bpc * m))
+    # A gear table must cover every step of the run (its held end values would freeze the gear).
+    model = cover_excitation(model, cfg, (settle_chunks * bpc * m + meas_target + m) * dt)
+    stage(f"pair-list allocation (rebuilt every {m} steps)", "pair_list")
     extra = [0]
     pairs = allocate_pairs(model, pos, min_per_particle=min_pairs_per_particle)
     state = _INITIAL_STATE(model, pos, pairs, vel0)
     if angvel0 is not None:
         state = eqx.tree_at(lambda s: s.angvel, state, jnp.asarray(angvel0, model.radius.dtype))
+    if model.kernel != "jax":
+        from ._native import resolve  # noqa: PLC0415
+
+        stage("contact kernel (the native one is built on first use)", "kernel")
+        resolve(model.kernel)
+    setup = stage.parts(time.perf_counter())
     runner = _Runner(model, bpc, log)
-    total_chunks = settle_chunks + meas_chunks
     bar = None
     if progress:
         from tqdm.auto import tqdm  # noqa: PLC0415
 
+        stage("compile and " + ("settle" if settle_chunks else "measure"))
         desc = ("settle (until steady)" if auto else "settle") if settle_chunks else "measure"
-        bar = tqdm(total=total_chunks * bpc * m, unit="step", desc=desc, file=sys.stderr,
-                   leave=False)
+        bar = tqdm(total=settle_chunks * bpc * m + meas_target, unit="step", desc=desc,
+                   file=sys.stderr, leave=False)
     recs, snaps = [], []
     settle_t, settle_d = [], []
     settle_check = None
     snap_every = max(1, meas_chunks // snapshots) if snapshots else 0
     e0 = None
-    run_time = 0.0
+    t_meas0 = 0.0
+    run_time = {"settle": 0.0, "measure": 0.0}
     measured_steps = 0
     all_steps = 0
     k = 0
+    meas_k = 0
     in_settle = settle_chunks > 0
-    meas_left = meas_chunks
-    while in_settle or meas_left > 0:
+    while in_settle or measured_steps < meas_target:
         if not in_settle and e0 is None:
             state = eqx.tree_at(lambda s: s.ledger, state, state.ledger.reset_energies())
             kin, rot = energies(runner.model, state)
@@ -463,10 +550,12 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
                 bar.set_postfix_str(f"settled {t_meas0:.3g} s" if settle_chunks else "")
         c0 = runner.compile_time
         t0 = time.perf_counter()
-        state, rec = runner.chunk(state, extra)
+        state, rec = runner.chunk(state, extra,
+                                  steps=None if in_settle else meas_target - measured_steps)
         jax.block_until_ready(state)
-        run_time += time.perf_counter() - t0 - (runner.compile_time - c0)
-        steps_now = runner.blocks * runner.model.rebuild_every
+        run_time["settle" if in_settle else "measure"] += (
+            time.perf_counter() - t0 - (runner.compile_time - c0))
+        steps_now = runner.last_steps
         all_steps += steps_now
         k += 1
         if bar is not None:
@@ -488,20 +577,21 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
                 if in_settle and k >= settle_chunks:
                     in_settle = False
                 if not in_settle and bar is not None:  # the settle's true length is known now
-                    bar.total = k * steps_now + meas_chunks * bpc * m
+                    bar.total = all_steps + meas_target
                     bar.refresh()
             elif k >= settle_chunks:
                 in_settle = False
             continue
-        meas_left -= 1
         measured_steps += steps_now
         recs.append(jax.tree.map(np.asarray, rec))
-        if snap_every and (meas_chunks - meas_left - 1) % snap_every == 0:
+        if snap_every and meas_k % snap_every == 0:
             snaps.append((float(state.t), np.asarray(state.pos), np.asarray(state.vel)))
+        meas_k += 1
     if bar is not None:
         bar.close()
-    wall = time.perf_counter() - t_wall0
-    summary = _summary(cfg, runner, state, e0, t_meas0, measured_steps, info, wall, run_time, all_steps)
+    wall = {"total": time.perf_counter() - t_start, **setup, "compile": runner.compile_time,
+            **run_time}
+    summary = _summary(cfg, runner, state, e0, t_meas0, measured_steps, info, wall, all_steps)
     records = {f.name: np.concatenate([np.asarray(getattr(r, f.name)) for r in recs])
                for f in dataclasses.fields(recs[0])} if recs else {}
     window = stationarity(per_cycle_series(
@@ -518,6 +608,9 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
             "part of the settling transient; settle longer")
     elif window.steady is None:
         log(f"the measured window was not tested for stationarity: {window.reason}")
+    wall["total"] = time.perf_counter() - t_start  # with the summary's own work (the carrier)
+    summary["wall_time_s"] = wall["total"]
+    summary["wall_parts_s"] = _wall_parts(wall)
     return SimulationResult(summary, records, snaps, state, runner.model)
 
 
@@ -546,7 +639,33 @@ def _empty_a2_jit(fn):
     return _EMPTY_A2[0]
 
 
-def _summary(cfg, runner, state, e0, t_meas0, steps, info, wall, run_time, all_steps):
+def _wall_parts(wall: dict) -> dict:
+    parts = {k: v for k, v in wall.items() if k != "total"}
+    return dict(parts, other=max(0.0, wall["total"] - sum(parts.values())))
+
+
+class _Stages:
+    """``stage(text, part)``: one line per stage of a run as it starts, with the time since the
+    run began (none when ``log`` is None); :meth:`parts` is the time spent in each ``part``."""
+
+    def __init__(self, log, t_start):
+        self.log, self.t_start, self.marks = log, t_start, []
+
+    def __call__(self, text, part=None):
+        now = time.perf_counter()
+        if part is not None:
+            self.marks.append((part, now))
+        if self.log is not None:
+            self.log(f"[{now - self.t_start:6.1f} s] {text}")
+
+    def parts(self, t_end) -> dict:
+        out = {}
+        for (part, t0), (_, t1) in zip(self.marks, [*self.marks[1:], (None, t_end)]):
+            out[part] = out.get(part, 0.0) + t1 - t0
+        return out
+
+
+def _summary(cfg, runner, state, e0, t_meas0, steps, info, wall, all_steps):
     model = runner.model
     led = state.ledger
     kin, rot = energies(model, state)
@@ -573,7 +692,10 @@ def _summary(cfg, runner, state, e0, t_meas0, steps, info, wall, run_time, all_s
         "dissipated_J": {"total": total, **d},
         "dissipated_per_cycle_J": (total * mesh_period / duration) if (mesh_period and duration > 0) else None,
         "work_input_J": w,
-        "energy_balance_rel_error": abs(err) / total if total > 0 else abs(err),
+        # relative to the larger of the dissipation and the work input (either may vanish)
+        "energy_balance_rel_error": abs(err) / max(total, abs(w)) if max(total, abs(w)) > 0 else (
+            0.0 if err == 0 else math.inf),
+        "energy_balance_abs_error_J": abs(err),
         "mechanical_energy_J": {"start": e0, "end": e1},
         "collisions": {"particle_particle": int(led.collisions_pp), "particle_wall": int(led.collisions_pw)},
         "rebuild_every": model.rebuild_every,
@@ -582,9 +704,15 @@ def _summary(cfg, runner, state, e0, t_meas0, steps, info, wall, run_time, all_s
         "max_overlap_ratio": float(led.max_overlap_ratio),
         "contact_time_s": info["contact_time"],
         "dt_safe_s": info["dt_safe"],
-        "wall_time_s": wall,
-        "compile_time_s": runner.compile_time,
-        "particle_steps_per_s": model.n * all_steps / run_time if run_time > 0 else None,
+        "duration_requested_s": cfg.duration,
+        "wall_time_s": wall["total"],
+        "compile_time_s": wall["compile"],
+        # where the wall time went: packing, gear_model (the torsional solve), pair_list
+        # (allocation), kernel (the native build, cached), compile, settle and measure (running),
+        # other (checks, records, the carrier's empty run)
+        "wall_parts_s": _wall_parts(wall),
+        "particle_steps_per_s": (model.n * all_steps / (wall["settle"] + wall["measure"])
+                                 if wall["settle"] + wall["measure"] > 0 else None),
         "precision": cfg.precision,
         "seed": cfg.seed,
     }

@@ -119,14 +119,19 @@ def _header(path):
 
 def sweep(out_path, rpms, diameters_mm, *, fill=0.6, restitution=0.7, load_class=4,
           excitation="sine", holes=1, seeds=2, settle="auto", duration=0.01, config=None,
-          progress=True, log=None, batch=True, devices=None) -> list[dict]:
+          progress=True, log=None, batch=True, devices=None, target_stderr=None,
+          max_seeds=32) -> list[dict]:
     """Run the missing cases of ``rpms × diameters_mm`` and append them to ``out_path``.
 
     ``settle``: ``"auto"`` (each diameter's batch settles as long as the longest pilot over the
     sweep's speeds asks, :func:`gearpd_jax._design.pilot_settle`; the row's ``settle_used_s``)
     or a time in s;
     ``batch``: evaluate each diameter's missing speeds as one batch (see the module text);
-    ``devices``: the devices the batch is sharded over (None: all).
+    ``devices``: the devices the batch is sharded over (None: all);
+    ``target_stderr``: None, or a relative standard error: a case whose ``stderr_per_cycle_J`` is
+    above ``target_stderr`` × its mean is evaluated again with more seeds (0 … n−1 with n from
+    1/√n scaling, at most ``max_seeds``; a new row, the ensemble re-run whole) until it meets
+    the target or has ``max_seeds`` (:func:`final_rows` keeps each case's largest ensemble).
     Returns the rows computed in this call. Raises ``ValueError`` naming the argument on bad
     input (before anything is compiled)."""
     rpms = [float(r) for r in rpms]
@@ -141,13 +146,79 @@ def sweep(out_path, rpms, diameters_mm, *, fill=0.6, restitution=0.7, load_class
     for d in diameters_mm:
         try:
             validate_design(d, fill, restitution)
-        except ValueError as e:
-            raise ValueError(f"diameters_mm:{str(e).split(':', 1)[1]}") from None
+        except ValueError as e:  # name the sweep's argument: diameters_mm, fill or restitution
+            name, _, rest = str(e).partition(":")
+            raise ValueError(f"{'diameters_mm' if name == 'diameter' else name}:{rest}") from None
     if not isinstance(seeds, int) or seeds < 1:
         raise ValueError(f"seeds: expected a positive integer, got {seeds!r}")
-    specs = {r: DesignSpec(rpm=r, load_class=load_class, excitation=excitation, holes=holes,
-                           seeds=tuple(range(seeds)), settle=settle, duration=duration,
-                           config=dict(config or {})) for r in rpms}
+    if target_stderr is not None and not (math.isfinite(target_stderr) and target_stderr > 0):
+        raise ValueError(f"target_stderr: expected a positive relative standard error, got "
+                         f"{target_stderr!r}")
+    if not (isinstance(max_seeds, int) and max_seeds >= seeds):
+        raise ValueError(f"max_seeds: expected an integer ≥ seeds ({seeds}), got {max_seeds!r}")
+
+    def specs(n):
+        return {r: DesignSpec(rpm=r, load_class=load_class, excitation=excitation, holes=holes,
+                              seeds=tuple(range(n)), settle=settle, duration=duration,
+                              config=dict(config or {})) for r in rpms}
+
+    from ._outputs import check_out_file, exclusive_writer  # noqa: PLC0415
+
+    check_out_file(out_path, "sweep", flag="out_path")
+    log = log or (lambda m: print(f"gearpd: {m}", file=sys.stderr))
+    with exclusive_writer(out_path, "out_path"):
+        rows = _sweep(out_path, rpms, diameters_mm, fill, restitution, load_class, excitation,
+                      holes, seeds, settle, duration, specs(seeds), progress, log, batch, devices)
+        if target_stderr is None:
+            return rows
+        mine = {(round(r, 9), round(d, 9)) for r in rpms for d in diameters_mm}
+        while True:
+            from ._plot import read_sweep_csv  # noqa: PLC0415
+
+            todo: dict = {}  # seeds -> {diameter: [rpm]}
+            for row in final_rows(read_sweep_csv(out_path)):
+                if (round(row["rpm"], 9), round(row["diameter_mm"], 9)) not in mine or not (
+                        row["fill"] == fill and row["restitution"] == restitution
+                        and int(row["load_class"]) == load_class):
+                    continue
+                n = int(row["seeds"])
+                mean, se = row.get("dissipated_per_cycle_J"), row.get("stderr_per_cycle_J")
+                if mean is None or se is None or not math.isfinite(mean) or n >= max_seeds:
+                    continue
+                rel = se / abs(mean) if mean else math.inf
+                if rel <= target_stderr:
+                    continue
+                need = math.ceil(n * (rel / target_stderr) ** 2) if math.isfinite(rel) else 2 * n
+                n2 = min(max_seeds, max(n + 1, need))
+                todo.setdefault(n2, {}).setdefault(row["diameter_mm"], []).append(row["rpm"])
+            if not todo:
+                return rows
+            for n2, by_d in todo.items():
+                for d, rs in by_d.items():
+                    log(f"d={d:g} mm at {', '.join(f'{r:g}' for r in rs)} rpm: s.e. above "
+                        f"{100 * target_stderr:g} % of the mean; re-running with {n2} seeds")
+                    rows += _sweep(out_path, rs, [d], fill, restitution, load_class, excitation,
+                                   holes, n2, settle, duration, specs(n2), progress, log, batch,
+                                   devices)
+
+
+def final_rows(rows) -> list[dict]:
+    """Each case's row with the largest ensemble: of rows that differ only in ``seeds`` (a case
+    re-run with more seeds by ``target_stderr``), the one with the most, in file order."""
+    best: dict = {}
+    for row in rows:
+        try:
+            key = _key(dict(row, seeds=0))
+        except (KeyError, TypeError, ValueError):
+            continue
+        if key not in best or float(row["seeds"]) > float(best[key]["seeds"]):
+            best[key] = row
+    keep = {id(r) for r in best.values()}
+    return [r for r in rows if id(r) in keep]
+
+
+def _sweep(out_path, rpms, diameters_mm, fill, restitution, load_class, excitation, holes, seeds,
+           settle, duration, specs, progress, log, batch, devices) -> list[dict]:
     done = read_done(out_path)
     cases = []
     for d in diameters_mm:

@@ -27,11 +27,11 @@ def configure() -> bool:
     flags = os.environ.get("XLA_FLAGS", "")
     if "xla_cpu_experimental_ynn_fusion_type" in flags:
         return False
-    try:
-        import jaxlib  # noqa: PLC0415
+    from importlib.metadata import PackageNotFoundError, version as _version  # noqa: PLC0415
 
-        version = jaxlib.__version__
-    except (ImportError, AttributeError):
+    try:  # the installed version, without importing jaxlib (the package import stays light)
+        version = _version("jaxlib")
+    except PackageNotFoundError:
         return False
     if not version.startswith(_KNOWN_JAXLIB):
         return False

@@ -8,12 +8,17 @@ notebooks' full settings). Bad input exits with status 2 and a one-line
 
 from __future__ import annotations
 
-import argparse
-import json
-import os
-import sys
+import time
 
-from ._config import settle_arg
+_T0 = time.perf_counter()  # the command's start (before JAX is imported), for its whole wall time
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import os  # noqa: E402
+import re  # noqa: E402
+import sys  # noqa: E402
+
+from ._config import settle_arg  # noqa: E402
 
 _SIM_OPTIONS = [
     # (flag, config key, type, help)
@@ -48,12 +53,33 @@ _SIM_OPTIONS = [
     ("--seed", "seed", int, "seed of the random initial packing (default 0)"),
     ("--precision", "precision", int, "floating-point bits, 64 or 32 (default 64)"),
     ("--law", "law", str, "contact law: hertz (Hertz–Mindlin) or linear (the paper's Eq. 5) (default hertz)"),
+    ("--tangential", "tangential", str, "Coulomb cap of the tangential force: trial (spring + "
+     "damping at most μ max(F_n, 0)) or liggghts (as LIGGGHTS: spring at most μ|F_n|, damping "
+     "only while sticking) (default trial)"),
 ]
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # "-1e-7" is a value, not an option: the range check then names the option (argparse's
+        # own pattern misses exponents and reports "expected one argument")
+        self._negative_number_matcher = _NEGATIVE_NUMBER
+
     def error(self, message):  # one line, no usage dump
         self.exit(2, f"gearpd: error: {message}\n")
+
+
+_NEGATIVE_NUMBER = re.compile(r"^-(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?$|^-(inf|nan)$", re.IGNORECASE)
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version  # noqa: PLC0415
+
+    try:
+        return version("gearpd-jax")
+    except PackageNotFoundError:  # pragma: no cover (a source tree without install)
+        return "unknown"
 
 
 def _add_simulate(sub):
@@ -71,6 +97,9 @@ def _add_simulate(sub):
     p.add_argument("--config", metavar="FILE.toml", help="read options from a TOML file (same keys, "
                    "with underscores); command-line options override it")
     p.add_argument("--out", metavar="DIR", help="write result.json, energy.csv and particle VTK snapshots")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the result.json, energy.csv and particles_*.vtk of an earlier run "
+                   "in --out (without it such a directory is refused)")
     p.add_argument("--json", action="store_true", help="print only the result object on stdout")
     p.add_argument("--plot", metavar="FILE.png",
                    help="write the figure of notebook 03 (gearpd_jax.plot_particle_snapshots): "
@@ -96,7 +125,8 @@ def _config_from_args(args):
     return SimulationConfig.from_dict(base)
 
 
-def _print_summary(s: dict, file=sys.stdout):
+def _print_summary(s: dict, file=None):
+    file = file or sys.stdout
     d = s["dissipated_J"]
     lines = [
         f"particle damper: {s['n_particles']} spheres of {s['diameter_mm']:g} mm, fill {s['fill']:g}, "
@@ -116,7 +146,8 @@ def _print_summary(s: dict, file=sys.stdout):
                      f"({s['stationarity']['reason']})")
     lines += [
         f"  work input  {s['work_input_J']:.4e} J; energy balance error "
-        f"{100 * s['energy_balance_rel_error']:.3f} % of the dissipation",
+        f"{s['energy_balance_abs_error_J']:.3e} J ({100 * s['energy_balance_rel_error']:.3f} % of "
+        "the larger of the dissipation and the work input)",
         f"  collisions  {s['collisions']['particle_particle']} particle–particle, "
         f"{s['collisions']['particle_wall']} particle–wall",
     ]
@@ -126,14 +157,24 @@ def _print_summary(s: dict, file=sys.stdout):
                      + (f" (without particles {c['accel_rms_empty_m_s2']:.4g}; De = {c['De']:.3f})"
                         if c.get("De") is not None else ""))
     pps = s["particle_steps_per_s"]
-    lines.append(f"  wall time {s['wall_time_s']:.1f} s (compile {s['compile_time_s']:.1f} s), "
-                 f"{pps / 1e6:.2f} M particle-steps/s" if pps else f"  wall time {s['wall_time_s']:.1f} s")
+    parts = ", ".join(f"{k} {v:.1f}" for k, v in s.get("wall_parts_s", {}).items())
+    lines.append(f"  wall time {s['wall_time_s']:.1f} s ({parts} s)"
+                 + (f", {pps / 1e6:.2f} M particle-steps/s while running" if pps else "")
+                 + f"; the whole command {time.perf_counter() - _T0:.1f} s")
     print("\n".join(lines), file=file)
 
 
 def _cmd_simulate(args) -> int:
     cfg = _config_from_args(args)  # validates: ValueError before any compilation
-    from ._io import write_outputs  # noqa: PLC0415
+    from ._outputs import check_out_dir, check_plot_path  # noqa: PLC0415
+
+    if args.out:
+        check_out_dir(args.out, overwrite=args.overwrite)
+    if args.plot:
+        check_plot_path(args.plot)
+    if not args.no_progress:
+        print(f"gearpd: [{time.perf_counter() - _T0:6.1f} s] loading JAX and the engine",
+              file=sys.stderr)
     from ._simulate import simulate  # noqa: PLC0415
 
     if args.plot:
@@ -142,18 +183,35 @@ def _cmd_simulate(args) -> int:
                        chunk_steps=chunk_steps)
     else:
         res = simulate(cfg, progress=not args.no_progress, snapshots=8 if args.out else 0)
-    if args.out:
-        paths = write_outputs(args.out, res)
-        print(f"gearpd: wrote {len(paths)} files to {args.out}", file=sys.stderr)
-    if args.plot:
-        _write_snapshot_plot(args.plot, res)
-        print(f"gearpd: wrote {args.plot}", file=sys.stderr)
+    # the result first: an output that cannot be written does not lose it
     if args.json:
         json.dump(res.summary, sys.stdout, indent=2)
         sys.stdout.write("\n")
     else:
         _print_summary(res.summary)
-    return 0
+    sys.stdout.flush()
+    ok = True
+    if args.out:
+        ok &= _write_or_fallback(args.out, lambda p: _write_run_dir(p, res, args.overwrite))
+    if args.plot:
+        ok &= _write_or_fallback(args.plot, lambda p: _write_snapshot_plot(p, res))
+    return 0 if ok else 1
+
+
+def _write_run_dir(path, res, overwrite: bool) -> None:
+    from ._io import write_outputs  # noqa: PLC0415
+    from ._outputs import clear_owned  # noqa: PLC0415
+
+    if overwrite:
+        clear_owned(path)
+    paths = write_outputs(path, res)
+    print(f"gearpd: wrote {len(paths)} files to {path}", file=sys.stderr)
+
+
+def _write_or_fallback(name, write) -> bool:
+    from ._outputs import write_or_fallback  # noqa: PLC0415
+
+    return write_or_fallback(name, write)[1]
 
 
 PLOT_SNAPSHOTS = 8  # snapshots per mesh period in ``--plot``
@@ -184,11 +242,11 @@ def _write_snapshot_plot(path: str, res) -> None:
     s = res.summary
     fig.suptitle(f"{s['n_particles']} spheres of {s['diameter_mm']:g} mm, {s['rpm']:g} rpm, "
                  f"excitation {s['excitation']}, load class {s['load_class']}", fontsize=9)
-    d = os.path.dirname(path)
-    if d:
-        os.makedirs(d, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    try:
+        fig.savefig(path, dpi=120)
+    finally:
+        plt.close(fig)
+    print(f"gearpd: wrote {path}", file=sys.stderr)
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -197,6 +255,7 @@ def make_parser() -> argparse.ArgumentParser:
         epilog="Environment: GEARPD_CACHE_DIR (persistent XLA compilation cache, default "
                "~/.cache/gearpd-jax/xla), GEARPD_NO_CACHE=1 (no cache), GEARPD_KEEP_XLA_FLAGS=1 "
                "(leave XLA_FLAGS as given), GEARPD_DEBUG=1 (tracebacks instead of one-line errors).")
+    parser.add_argument("--version", action="version", version=f"gearpd {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     _add_simulate(sub)
     try:
@@ -231,11 +290,13 @@ def enable_compilation_cache() -> str | None:
         os.makedirs(path, exist_ok=True)
     except OSError:
         return None
-    import jax  # noqa: PLC0415
-
-    jax.config.update("jax_compilation_cache_dir", path)
-    jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
-    jax.config.update("jax_persistent_cache_min_entry_size_bytes", 0)
+    settings = {"jax_compilation_cache_dir": path, "jax_persistent_cache_min_compile_time_secs": 0.0,
+                "jax_persistent_cache_min_entry_size_bytes": 0}
+    if "jax" in sys.modules:
+        for k, v in settings.items():
+            sys.modules["jax"].config.update(k, v)
+    else:  # read by JAX when a command imports it (a command that needs no JAX never does)
+        os.environ.update({k.upper(): str(v) for k, v in settings.items()})
     return path
 
 
@@ -244,13 +305,16 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     enable_compilation_cache()
     try:
+        from ._native import check_kernel_env  # noqa: PLC0415
+
+        check_kernel_env()
         return int(args.func(args) or 0)
     except ValueError as exc:
         if os.environ.get("GEARPD_DEBUG"):
             raise
         msg = str(exc)
         key, sep, rest = msg.partition(":")
-        flags = {k: f for f, k, _, _ in _SIM_OPTIONS}
+        flags = {k: f for f, k, _, _ in _SIM_OPTIONS} | {"out": "--out", "out_path": "--out"}
         if sep and key in flags:  # name the option as the user typed it
             msg = f"{flags[key]}:{rest}"
         print(f"gearpd: error: {msg}", file=sys.stderr)
@@ -259,7 +323,15 @@ def main(argv=None) -> int:
         print(f"gearpd: error: {exc}", file=sys.stderr)
         return 3
     except KeyboardInterrupt:
+        # Every file this run wrote is closed by now (rows are appended and closed one by one,
+        # the output lock released). XLA's worker threads may still be running a dispatched
+        # chunk: tearing the interpreter down under them crashed (SIGSEGV, "pure virtual method
+        # called"), so the command line leaves at once; an in-process caller gets 130 back.
         print("gearpd: interrupted", file=sys.stderr)
+        if argv is None:
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(130)
         return 130
 
 

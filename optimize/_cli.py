@@ -10,8 +10,15 @@ import sys
 import time
 
 from gearpd_jax._config import settle_arg
+from gearpd_jax._outputs import check_out_dir, check_plot_path
 
 VARY = ("diameter", "fill", "restitution", "friction")
+# gearpd_jax._estimators.ESTIMATORS, spelled out so that --help does not import JAX
+ESTIMATOR_CHOICES = ("fd", "spsa", "windowed", "forward", "reverse")
+
+
+MAX_RANGE_VALUES = 10_000  # values one range option may expand to
+MAX_CASES = 1000  # cases a `gearpd cases` or `gearpd sweep` grid runs without --max-cases
 
 
 def parse_range(text: str, name: str) -> list[float]:
@@ -19,16 +26,32 @@ def parse_range(text: str, name: str) -> list[float]:
     try:
         if ":" in text:
             a, b, s = (float(t) for t in text.split(":"))
-            if s <= 0 or b < a:
+            if not (s > 0 and b >= a and math.isfinite(a) and math.isfinite(b)):
                 raise ValueError
             n = round((b - a) / s)
+            if n + 1 > MAX_RANGE_VALUES:
+                raise OverflowError(n + 1)
             return [round(a + k * s, 10) for k in range(n + 1)]
         vals = [float(t) for t in text.split(",") if t.strip()]
         if not vals:
             raise ValueError
         return vals
-    except (ValueError, OverflowError):
+    except OverflowError as e:
+        raise ValueError(f"{name}: {text!r} expands to {e.args[0]:,} values, more than the "
+                         f"{MAX_RANGE_VALUES:,} one range may hold") from None
+    except ValueError:
         raise ValueError(f"{name}: expected 'start:stop:step' or a comma list, got {text!r}") from None
+
+
+def check_grid_size(count: int, max_cases: int | None) -> None:
+    """``ValueError`` naming ``--max-cases`` when a grid has more cases than it allows."""
+    limit = MAX_CASES if max_cases is None else max_cases
+    if limit < 1:
+        raise ValueError(f"--max-cases: expected a positive integer, got {limit}")
+    if count > limit:
+        raise ValueError(f"--max-cases: the grid has {count:,} cases, more than {limit:,}"
+                         + (f" (the default; pass --max-cases {count} to run them)"
+                            if max_cases is None else ""))
 
 
 def parse_grid(text: str, option: str, variable: str, unit: str = "") -> list[float]:
@@ -46,23 +69,33 @@ def parse_grid(text: str, option: str, variable: str, unit: str = "") -> list[fl
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--rpm", type=float, default=600.0, help="gear speed (default 600)")
-    p.add_argument("--load-class", type=int, default=4, help="load class 1–7 (default 4)")
+    p.add_argument("--rpm", type=float, default=600.0, help="gear speed, rev/min (default 600)")
+    p.add_argument("--load-class", type=int, default=4,
+                   help="load class 1–7 of the paper's Table 3 (default 4)")
     p.add_argument("--vary", default="diameter",
-                   help="comma list of design variables to optimise: diameter,fill,restitution[,friction]")
+                   help="comma list of design variables to optimise: diameter,fill,restitution"
+                        "[,friction] (default diameter)")
     p.add_argument("--compare-bruteforce", action="store_true",
                    help="also evaluate the brute-force grid (--grid-mm × --grid-fill × "
                         "--grid-restitution) on the same model and ensemble and report its optimum "
                         "and the search/grid comparison")
     p.add_argument("--json", action="store_true", help="only the result object on stdout")
-    p.add_argument("--out", default=None, help="directory for result.json and iterates.jsonl")
-    p.add_argument("--diameter-mm", type=float, default=5.0, help="start diameter (mm)")
-    p.add_argument("--fill", type=float, default=0.6, help="start / fixed filling rate")
-    p.add_argument("--restitution", type=float, default=0.7, help="start / fixed restitution")
-    p.add_argument("--friction", type=float, default=None, help="sliding friction (fixed unless varied)")
-    p.add_argument("--estimator", default="fd",
-                   help="fd, spsa, windowed, forward or reverse (default fd: central differences, "
-                        "one-sided with the same step at a bound)")
+    p.add_argument("--out", default=None, help="directory for result.json and iterates.jsonl "
+                   "(default: none)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the result.json and iterates.jsonl of an earlier run in --out "
+                        "(without it such a directory is refused)")
+    p.add_argument("--diameter-mm", type=float, default=5.0,
+                   help="start diameter, mm, within 1–9 (default 5)")
+    p.add_argument("--fill", type=float, default=0.6,
+                   help="start / fixed filling rate ψ, within 0.2–0.95 (default 0.6)")
+    p.add_argument("--restitution", type=float, default=0.7,
+                   help="start / fixed coefficient of restitution, within 0.3–0.95 (default 0.7)")
+    p.add_argument("--friction", type=float, default=None,
+                   help="sliding friction coefficient μ, fixed unless varied (default 0.3)")
+    p.add_argument("--estimator", default="fd", choices=ESTIMATOR_CHOICES,
+                   help="gradient estimator (default fd: central differences, one-sided with the "
+                        "same step at a bound)")
     p.add_argument("--plot", metavar="FILE.png", default=None,
                    help="draw the search's iterates over the brute-force curve (gearpd_jax.plot_search; "
                         "needs --compare-bruteforce; .png, .pdf or .svg)")
@@ -83,14 +116,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "per step; logistic: units of u); default 0.2 for box, 0.3 for logistic")
     p.add_argument("--seeds", type=int, default=4, 
                    help="ensemble size (packings; default 4, `gearpd sweep` uses 2)")
-    p.add_argument("--holes", type=int, default=1, help="1 or the gear's 8 holes")
+    p.add_argument("--holes", type=int, default=1, help="1 or the gear's 8 holes (default 1)")
+    p.add_argument("--target-stderr", type=float, default=None, metavar="REL",
+                   help="evaluate the optimum found (and each brute-force design) again with more "
+                        "seeds, up to --max-seeds, until the standard error of its mean "
+                        "dissipation per cycle is below REL × the mean (default: --seeds only)")
+    p.add_argument("--max-seeds", type=int, default=32,
+                   help="the largest ensemble --target-stderr grows to (default 32)")
     p.add_argument("--settle", type=settle_arg, default="auto",
                    help="auto (default: the settle a pilot run of the centre design needs to "
                         "reach a stationary dissipation per cycle, shared by its stencil) or a "
                         "settling time, s")
     p.add_argument("--duration", type=float, default=0.01, help="measurement window, s (default 0.01)")
     p.add_argument("--excitation", default=None, help="gear (default), sine or none")
-    p.add_argument("--hole-depth-mm", type=float, default=None, help="hole depth (default 30 mm)")
+    p.add_argument("--hole-depth-mm", type=float, default=None, help="hole depth, mm (default 30)")
     p.add_argument("--grid-mm", default="1:9:1",
                    help="brute-force diameters in mm, start:stop:step (inclusive) or a comma list, "
                         "within 1–9 mm (default 1:9:1)")
@@ -127,18 +166,6 @@ def spec_from_args(args):
         msg = str(e)
         name = msg.split(":")[0]
         raise ValueError(f"--{name.replace('_', '-')}:{msg[len(name) + 1:]}") from None
-
-
-PLOT_SUFFIXES = (".png", ".pdf", ".svg")
-
-
-def check_plot_path(path, flag="--plot") -> None:
-    """``ValueError`` naming ``flag`` unless ``path`` is a figure file in an existing directory."""
-    if not str(path).lower().endswith(PLOT_SUFFIXES):
-        raise ValueError(f"{flag}: expected a file ending in {', '.join(PLOT_SUFFIXES)}, got {path!r}")
-    parent = os.path.dirname(os.path.abspath(path))
-    if not os.path.isdir(parent):
-        raise ValueError(f"{flag}: directory {parent!r} does not exist")
 
 
 def run(args) -> dict:
@@ -185,10 +212,22 @@ def run(args) -> dict:
     if step_rel is not None and args.estimator not in ("fd", "spsa"):
         raise ValueError(f"--step-rel: only the fd and spsa estimators take a step, not {args.estimator!r}")
     opts = {} if step_rel is None else {"h_rel" if args.estimator == "fd" else "c_rel": step_rel}
-    # every input is checked: only now create the output directory
+    target = getattr(args, "target_stderr", None)
+    max_seeds = getattr(args, "max_seeds", 32)
+    if target is not None and not (math.isfinite(target) and 0 < target < 1):
+        raise ValueError(f"--target-stderr: expected a relative standard error in (0, 1), got {target}")
+    if target is not None and max_seeds < args.seeds:
+        raise ValueError(f"--max-seeds: expected at least --seeds ({args.seeds}), got {max_seeds}")
     log_file = None
     if args.out:
+        from gearpd_jax._outputs import OPTIMIZE_FILES, clear_owned
+
+        overwrite = getattr(args, "overwrite", False)
+        check_out_dir(args.out, patterns=OPTIMIZE_FILES, overwrite=overwrite)
+        # every input is checked: only now create the output directory
         os.makedirs(args.out, exist_ok=True)
+        if overwrite:
+            clear_owned(args.out, OPTIMIZE_FILES)
         log_file = os.path.join(args.out, "iterates.jsonl")
     transform = getattr(args, "transform", "box")
     t_search = time.perf_counter()
@@ -218,10 +257,21 @@ def run(args) -> dict:
     }
     if args.friction is not None:
         out["optimum"]["friction"] = res.design.get("friction", args.friction)
+    if target is not None:  # the optimum's figure from an ensemble that meets the target
+        from gearpd_jax._design import evaluate_to_target
+
+        t_ev = time.perf_counter()
+        ev = evaluate_to_target(spec, res.design["diameter"], res.design["fill"],
+                                res.design["restitution"], res.design.get("friction"),
+                                target_stderr=target, max_seeds=max_seeds)
+        out["wall_s"]["target_stderr"] = time.perf_counter() - t_ev
+        out["optimum"].update(dissipated_per_cycle_J=ev.dissipated_per_cycle_J,
+                              stderr_per_cycle_J=ev.stderr_per_cycle_J, seeds=len(ev.per_seed_J),
+                              target_stderr=target)
     if args.compare_bruteforce:
         t_bf = time.perf_counter()
         bf = bruteforce(spec, start, grid, grid_fill, progress=not args.no_progress,
-                        restitutions=grid_rest)
+                        restitutions=grid_rest, target_stderr=target, max_seeds=max_seeds)
         out["wall_s"]["bruteforce"] = time.perf_counter() - t_bf
         out["bruteforce"] = bf
         best = bf["optimum_dissipated_per_cycle_J"]
@@ -230,14 +280,28 @@ def run(args) -> dict:
             "cost_ratio": res.cost / bf["cost_simulation_equivalents"],
         }
     if args.out:
-        with open(os.path.join(args.out, "result.json"), "w") as fh:
-            json.dump(out, fh, indent=2)
+        _write_or_fallback(os.path.join(args.out, "result.json"), lambda p: _dump_json(p, out))
     if plot is not None:
         from gearpd_jax import plot_search
 
-        plot_search(out, res.log).savefig(plot, dpi=120)
-        print(f"optimize: figure written to {plot}", file=sys.stderr)
+        fig = plot_search(out, res.log)
+        _write_or_fallback(plot, lambda p: fig.savefig(p, dpi=120))
     return out
+
+
+def _dump_json(path, obj) -> None:
+    with open(path, "w") as fh:
+        json.dump(obj, fh, indent=2)
+        fh.write("\n")
+
+
+def _write_or_fallback(path, write) -> str:
+    from gearpd_jax._outputs import write_or_fallback
+
+    written, ok = write_or_fallback(path, write)
+    if ok:
+        print(f"optimize: wrote {path}", file=sys.stderr)
+    return written
 
 
 def print_result(out: dict, as_json: bool) -> None:

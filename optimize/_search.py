@@ -51,7 +51,7 @@ import optax
 
 # Private modules for now (the lead exports them; see the report): DesignSpec, BOUNDS,
 # evaluate_design, estimate_gradient.
-from gearpd_jax._design import BOUNDS, DesignSpec, evaluate_design
+from gearpd_jax._design import BOUNDS, DesignSpec, evaluate_design, evaluate_to_target
 from gearpd_jax._estimators import estimate_gradient
 
 __all__ = ["DEFAULT_LEARNING_RATE", "TRANSFORMS", "SearchResult", "bruteforce", "search"]
@@ -230,7 +230,7 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
 
 
 def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=True, *,
-               restitutions=None) -> dict:
+               restitutions=None, target_stderr=None, max_seeds=32) -> dict:
     """Ensemble objective on the Cartesian grid diameters × fills × restitutions, each point
     evaluated like the search's (:func:`evaluate_design` with the same ``spec``: seeds, settle,
     duration; friction ``base.get("friction")``); one simulation-equivalent per point.
@@ -243,7 +243,9 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
     n_particles, status, wall_s). With a fill or restitution grid also ``optimum`` (diameter_mm, fill,
     restitution, dissipated_per_cycle_J, stderr_per_cycle_J of the best point) and ``grid`` (every
     point, rows as in ``curve`` plus restitution); ``curve`` is then the diameter slice of
-    ``grid`` through the best point's fill and restitution."""
+    ``grid`` through the best point's fill and restitution. With ``target_stderr`` each point is
+    :func:`evaluate_to_target` (more seeds until its relative s.e. is below it, at most
+    ``max_seeds``; rows then also have ``seeds``)."""
     multi = fills is not None or restitutions is not None
     fills = [base["fill"]] if fills is None else list(fills)
     restitutions = [base["restitution"]] if restitutions is None else list(restitutions)
@@ -260,7 +262,9 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
             row["restitution"] = e
         t0 = time.perf_counter()
         try:
-            ev = evaluate_design(spec, d, f, e, base.get("friction"))
+            ev = (evaluate_design(spec, d, f, e, base.get("friction")) if target_stderr is None
+                  else evaluate_to_target(spec, d, f, e, base.get("friction"),
+                                          target_stderr=target_stderr, max_seeds=max_seeds))
         except ValueError as err:  # the packing generator cannot place the particles
             row.update({"dissipated_per_cycle_J": None, "stderr_per_cycle_J": None,
                         "n_particles": None, "status": str(err)})
@@ -268,6 +272,8 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
             row.update({"dissipated_per_cycle_J": ev.dissipated_per_cycle_J,
                         "stderr_per_cycle_J": ev.stderr_per_cycle_J, "n_particles": ev.n_particles,
                         "status": "capped" if getattr(ev, "capped", False) else "ok"})
+            if target_stderr is not None:
+                row["seeds"] = len(ev.per_seed_J)
         row["wall_s"] = time.perf_counter() - t0
         rows.append(row)
         if bar is not None:

@@ -4,5 +4,31 @@ import os
 os.environ.setdefault("GEARPD_NO_CACHE", "1")
 
 import jax
+import pytest
 
 jax.config.update("jax_enable_x64", True)
+
+
+@pytest.fixture
+def no_run(monkeypatch):
+    """Any simulation, sweep or search fails the test: the command had to stop before it."""
+    import optimize._search
+
+    from gearpd_jax import _simulate, _sweep
+
+    def boom(*a, **k):
+        raise AssertionError("a run started although its input or output was bad")
+
+    monkeypatch.setattr(_simulate, "simulate", boom)
+    monkeypatch.setattr(_sweep, "_sweep", boom)
+    monkeypatch.setattr(optimize._search, "search", boom)
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    """Each test's figures are closed after it (matplotlib warns past 20 open ones)."""
+    yield
+    import sys
+
+    if "matplotlib.pyplot" in sys.modules:
+        sys.modules["matplotlib.pyplot"].close("all")

@@ -139,6 +139,7 @@ def _rows(path):
         return list(csv.DictReader(fh))
 
 
+@pytest.mark.slow  # 60 s; the resume logic is also tested with a stub (tests/test_optimize.py)
 def test_batched_sweep_appends_per_batch_and_resumes(monkeypatch, tmp_path):
     """One batched call per diameter over the missing speeds; interrupted after the first
     diameter's batch, the rerun computes only the other diameters."""

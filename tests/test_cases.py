@@ -47,10 +47,11 @@ def test_rows_are_written_resumed_and_match_simulate(tmp_path, monkeypatch):
 
 def test_unplaceable_packing_is_skipped_recorded_and_not_retried(tmp_path, monkeypatch):
     out = tmp_path / "rows.jsonl"
-    bad = gp.SimulationConfig(**{**TINY, "diameter_mm": 6.0})  # six 6 mm spheres in a 10 mm deep hole
+    # ψ 0.6 of 8 mm spheres in the 15 × 30 mm hole asks for 7; at most 6 fit (docs/design.md)
+    bad = gp.SimulationConfig(**{**TINY, "diameter_mm": 8.0, "hole_depth_mm": 30.0})
     msgs = []
     assert gp.run_cases([bad], out=out, progress=False, log=msgs.append) == []
-    assert any("skipped" in m and "6 mm" in m for m in msgs)
+    assert any("skipped" in m and "8 mm" in m for m in msgs)
     line = json.loads(out.read_text())
     assert line["skipped"].startswith("fill:")
     monkeypatch.setattr(_simulate, "simulate", _no_simulate)
@@ -109,3 +110,55 @@ def test_cli_bad_input_is_refused_before_running(args, flag, tmp_path, capsys, m
     err = capsys.readouterr().err
     assert err.startswith("gearpd: error:") and flag in err
     assert not (tmp_path / "x.jsonl").exists()
+
+
+def test_default_figure_draws_one_curve_per_speed():
+    from gearpd_jax._cli_cases import _figure
+
+    rows = [{"diameter_mm": d, "rpm": n, "load_class": 4, "seed": s,
+             "dissipated_J": {"total": d * n * (1 + 0.01 * s)}}
+            for d in (3.0, 4.0) for n in (600.0, 900.0) for s in (0, 1)]
+    ax = _figure("auto", rows, carrier=False).axes[0]
+    labels = sorted(c.get_label() for c in ax.containers)
+    assert labels == ["600 rpm", "900 rpm"]  # never one curve averaged over the speeds
+    y = {c.get_label(): c.lines[0].get_ydata() for c in ax.containers}
+    assert y["600 rpm"][0] == pytest.approx(3 * 600 * 1.005)
+    ax = _figure("speed", rows, carrier=False).axes[0]
+    assert sorted(c.get_label() for c in ax.containers) == ["3 mm", "4 mm"]
+
+
+def test_target_stderr_adds_seeds_until_met(tmp_path, monkeypatch):
+    import types
+
+    # a bistable bed: every third packing rattles (200 µJ per cycle), the others settle (100 µJ):
+    # a relative s.d. of about 0.35, so about 13 seeds meet 10 %
+    def fake(cfg, **kw):
+        v = (200e-6 if cfg.seed % 3 == 0 else 100e-6) * (1 + 0.01 * cfg.seed)
+        if cfg.diameter_mm == 4.0:  # a quiet bed: every packing alike
+            v = 50e-6 * (1 + 1e-3 * cfg.seed)
+        return types.SimpleNamespace(summary={"seed": cfg.seed, "diameter_mm": cfg.diameter_mm,
+                                              "dissipated_per_cycle_J": v,
+                                              "dissipated_J": {"total": v}})
+
+    monkeypatch.setattr(_simulate, "simulate", fake)
+    out = tmp_path / "rows.jsonl"
+    cfgs = [gp.SimulationConfig(**dict(TINY, diameter_mm=d), seed=s) for d in (3.0, 4.0)
+            for s in range(4)]
+    msgs = []
+    rows = gp.run_cases(cfgs, out=out, progress=False, log=msgs.append, target_stderr=0.1,
+                        max_seeds=32)
+    stats = {g["config"]["diameter_mm"]: g for g in gp.ensemble_stats(rows, 0.1)}
+    quiet, bistable = stats[4.0], stats[3.0]
+    assert quiet["n"] == 4 and quiet["converged"]  # met at once: no seed added
+    assert bistable["converged"] and bistable["n"] > 4
+    assert bistable["seeds"] == list(range(bistable["n"]))  # the next unused seeds
+    v = np.array([r["dissipated_per_cycle_J"] for r in rows if r["diameter_mm"] == 3.0])
+    assert v.std(ddof=1) / np.sqrt(v.size) / v.mean() <= 0.1  # the target, recomputed
+    assert len(gp.read_cases(out)) == len(rows)
+    # a tight target stops at max_seeds and says so
+    msgs.clear()
+    rows = gp.run_cases(cfgs[:4], out=tmp_path / "tight.jsonl", progress=False, log=msgs.append,
+                        target_stderr=0.001, max_seeds=9)
+    assert len(rows) == 9 and any("max_seeds 9 reached" in m for m in msgs)
+    with pytest.raises(ValueError, match="^target_stderr:"):
+        gp.run_cases(cfgs, progress=False, target_stderr=-1)

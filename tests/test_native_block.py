@@ -93,6 +93,7 @@ def test_native_block_coulomb_forms(coulomb, eps):
     np.testing.assert_allclose(t_nat, t_ref, rtol=1e-8)
 
 
+@pytest.mark.slow  # 51 s; the linear law's native forces are in tests/test_forces.py
 def test_native_block_linear_law_and_gradients():
     model, s = _case(carrier=False, law="linear")
     nat = dataclasses.replace(model, kernel="native")
@@ -170,6 +171,7 @@ def test_native_tangent_equals_reference_jvp():
             _close(x, y)
 
 
+@pytest.mark.slow  # 36 s; one direction group is test_native_tangent_equals_reference_jvp
 def test_native_tangent_direction_groups():
     """More directions than one dual pass holds (kMaxDir = 4: groups of 4 and 1) and two
     directions: jacfwd through the native tangent contracts to the reference jvp, and the value

@@ -313,3 +313,54 @@ def test_plot_options_write_the_figures_and_check_their_input(monkeypatch, tmp_p
     args = p.parse_args(["sweep", "--out", str(out), "--plot", str(tmp_path / "s.jpg")])
     with pytest.raises(ValueError, match="^--plot:"):
         args.func(args)
+
+
+def _noisy_eval(spec, d, f, e, mu=None, prep=None):
+    """An ensemble whose relative s.e. is 0.4/√n at 3 mm (16 seeds meet 10 %), 1e-3 at 4 mm."""
+    n = len(spec.seeds)
+    mean = spec.rpm * d * 1e-6
+    rel = 0.4 / math.sqrt(n) if d == 3 else 1e-3
+    return Evaluation((d, f, e), mean, rel * mean, mean * 5, [mean * 5] * n, 7.5, 8)
+
+
+def test_sweep_target_stderr_reruns_noisy_cases_with_more_seeds(monkeypatch, tmp_path):
+    monkeypatch.setattr(sweep_mod, "evaluate_design", _noisy_eval)
+    out = tmp_path / "s.csv"
+    msgs = []
+    sweep_mod.sweep(str(out), [600], [3, 4], seeds=4, progress=False, log=msgs.append,
+                    batch=False, target_stderr=0.1, max_seeds=32)
+    rows = _rows(out)
+    seeds = sorted((float(r["diameter_mm"]), int(r["seeds"])) for r in rows)
+    assert seeds == [(3.0, 4), (3.0, 16), (4.0, 4)]  # 0.4/√4 = 20 % → 4·(0.2/0.1)² = 16 seeds
+    final = sweep_mod.final_rows(gp_read(out))
+    assert sorted((r["diameter_mm"], r["seeds"]) for r in final) == [(3.0, 16.0), (4.0, 4.0)]
+    for r in final:
+        assert r["stderr_per_cycle_J"] <= 0.1 * r["dissipated_per_cycle_J"] * (1 + 1e-12)
+    assert any("re-running with 16 seeds" in m for m in msgs)
+    # a cap below what the target needs stops there
+    out2 = tmp_path / "capped.csv"
+    sweep_mod.sweep(str(out2), [600], [3], seeds=4, progress=False, log=msgs.append, batch=False,
+                    target_stderr=0.01, max_seeds=8)
+    assert sorted(int(r["seeds"]) for r in _rows(out2)) == [4, 8]
+    with pytest.raises(ValueError, match="^max_seeds"):
+        sweep_mod.sweep(str(out2), [600], [3], seeds=4, progress=False, target_stderr=0.1,
+                        max_seeds=2)
+
+
+def gp_read(path):
+    from gearpd_jax import read_sweep_csv
+
+    return read_sweep_csv(str(path))
+
+
+def test_evaluate_to_target_grows_the_ensemble(monkeypatch):
+    import gearpd_jax._design as design
+
+    monkeypatch.setattr(design, "evaluate_design", _noisy_eval)
+    spec = DesignSpec(rpm=600, seeds=(0, 1, 2, 3))
+    ev = design.evaluate_to_target(spec, 3, 0.6, 0.7, target_stderr=0.1, max_seeds=32)
+    assert len(ev.per_seed_J) == 16 and ev.stderr_per_cycle_J <= 0.1 * ev.dissipated_per_cycle_J
+    ev = design.evaluate_to_target(spec, 4, 0.6, 0.7, target_stderr=0.1)
+    assert len(ev.per_seed_J) == 4  # met at once
+    ev = design.evaluate_to_target(spec, 3, 0.6, 0.7, target_stderr=0.01, max_seeds=10)
+    assert len(ev.per_seed_J) == 10

@@ -116,12 +116,16 @@ def test_cli_errors_are_one_line(tmp_path):
     assert r.returncode == 2 and "colour" in r.stderr
 
 
-def test_cli_json_result_object(tmp_path):
+def test_cli_json_result_object(tmp_path, capsys):
+    from gearpd_jax import cli
+
     cfgf = tmp_path / "case.toml"
     cfgf.write_text("diameter_mm = 3.0\nhole_depth_mm = 10.0\nduration = 0.0005\nsettle = 0.0005\n")
-    r = _gearpd("simulate", "--config", str(cfgf), "--json", "--no-progress", "--out", str(tmp_path / "o"))
-    assert r.returncode == 0, r.stderr
-    obj = json.loads(r.stdout)
+    rc = cli.main(["simulate", "--config", str(cfgf), "--json", "--no-progress", "--out",
+                   str(tmp_path / "o")])
+    out = capsys.readouterr()
+    assert rc == 0, out.err
+    obj = json.loads(out.out)
     for key in ("n_particles", "steps", "dt_s", "work_input_J", "energy_balance_rel_error",
                 "wall_time_s", "compile_time_s", "particle_steps_per_s"):
         assert key in obj

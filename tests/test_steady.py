@@ -153,6 +153,7 @@ def test_design_path_auto_settle_is_the_pilots_and_its_window_is_tested():
     assert fixed.dissipated_per_cycle_J > 1.5 * ev.dissipated_per_cycle_J
 
 
+@pytest.mark.slow  # 55 s: an ensemble of real steady-state runs
 def test_shared_settled_bed_gives_the_long_settles_mean():
     """A bed settled at 400 rpm starts the 600 rpm case (its own automatic settle after it):
     the ensemble mean matches independent long settles from the packings within 2 s.e."""

@@ -130,21 +130,39 @@ def reason() -> str:
     return "" if available() else _STATE.get("reason", "unknown")
 
 
+CHOICES = ("auto", "native", "jax")
+
+
+def check_kernel_env() -> str:
+    """The value of ``GEARPD_KERNEL`` ('auto' when unset); ``ValueError`` naming the variable for
+    any other value than :data:`CHOICES` (checked by the command line before anything runs)."""
+    value = os.environ.get("GEARPD_KERNEL", "auto")
+    if value not in CHOICES:
+        raise ValueError(f"GEARPD_KERNEL: expected one of {', '.join(CHOICES)}, got {value!r}")
+    return value
+
+
 def resolve(kernel: str) -> str:
     """``"native"`` or ``"jax"`` for a requested kernel (see the module docstring)."""
     import jax
 
-    requested = os.environ.get("GEARPD_KERNEL", kernel) if kernel == "auto" else kernel
-    if requested not in ("auto", "native", "jax"):
-        raise ValueError(f"kernel: expected 'auto', 'native' or 'jax', got {requested!r}")
+    if kernel == "auto" and os.environ.get("GEARPD_KERNEL"):
+        requested = check_kernel_env()
+        source = f"GEARPD_KERNEL={requested}"
+    else:
+        requested, source = kernel, f"kernel={kernel!r}"
+    if requested not in CHOICES:
+        raise ValueError(f"kernel: expected one of {', '.join(map(repr, CHOICES))}, got {requested!r}")
     if requested == "jax":
         return "jax"
     cpu = jax.default_backend() == "cpu"
     if requested == "native":
         if not cpu:
-            raise ValueError("kernel='native' runs on the CPU backend only")
+            raise ValueError(f"{source}: the native kernel runs on the CPU backend only "
+                             f"(this is {jax.default_backend()}); use 'jax' or 'auto'")
         if not available():
-            raise RuntimeError(f"kernel='native' is not available: {reason()}")
+            raise ValueError(f"{source}: the native kernel is not available: {reason()}; "
+                             "use 'jax' (the pure-JAX kernel, same results) or 'auto'")
         return "native"
     if cpu and available():
         return "native"

@@ -1,0 +1,50 @@
+"""``simulate``'s driver: the measured window is what was asked, each stage is shown as it starts,
+and the wall time and the energy balance are reported whole."""
+
+import math
+
+import pytest
+
+import gearpd_jax as gp
+
+TINY = dict(diameter_mm=3.0, hole_depth_mm=10.0, excitation="sine", settle=0.0005)
+
+
+def test_measured_window_is_the_asked_duration():
+    dt = 4e-7
+    for duration in (0.0005, 0.00123):  # several chunks and a last, partial one
+        res = gp.simulate(gp.SimulationConfig(**TINY, dt=dt, duration=duration), progress=False,
+                          chunk_steps=400)
+        s = res.summary
+        m = s["rebuild_every"]
+        target = round(duration / dt)
+        assert s["steps"] == math.ceil(target / m) * m  # whole pair-list blocks, no more
+        assert abs(s["duration_s"] - duration) <= m * dt * (1 + 1e-9)
+        assert s["duration_requested_s"] == duration
+        assert len(res.records["t"]) == s["steps"] // m
+
+
+def test_zero_duration_is_refused():
+    with pytest.raises(ValueError, match="^duration:"):
+        gp.SimulationConfig(duration=0.0)
+
+
+def test_stages_wall_time_and_energy_balance():
+    msgs = []
+    res = gp.simulate(gp.SimulationConfig(**TINY, duration=0.0005), progress=True, log=msgs.append)
+    text = "\n".join(msgs)
+    order = [text.find(k) for k in ("spheres of 3 mm, about", "packing 45 spheres",
+                                    "pair-list allocation", "compile and settle")]
+    assert -1 not in order and order == sorted(order), msgs
+    s = res.summary
+    parts = s["wall_parts_s"]
+    assert {"packing", "pair_list", "compile", "settle", "measure", "other"} <= set(parts)
+    assert all(v >= 0 for v in parts.values())
+    assert sum(parts.values()) == pytest.approx(s["wall_time_s"], rel=1e-9)
+    # the balance: |ΔE_mech − (W − D)| in J, and relative to the larger of D and W
+    d, w = s["dissipated_J"]["total"], s["work_input_J"]
+    e = s["mechanical_energy_J"]
+    err = abs((e["end"] - e["start"]) - (w - d))
+    assert s["energy_balance_abs_error_J"] == pytest.approx(err, rel=1e-9, abs=1e-18)
+    assert s["energy_balance_rel_error"] == pytest.approx(err / max(d, abs(w)), rel=1e-9)
+    assert s["energy_balance_rel_error"] < 0.01
