@@ -1,4 +1,4 @@
-"""Batched design evaluation over rotational speeds × seeds × holes (issue 4).
+"""Batched design evaluation over rotational speeds × seeds × holes.
 
 :func:`evaluate_speeds` evaluates one design at a vector of speeds (e.g. 200…1200 rpm) and the
 spec's ensemble of packings (and holes) as **one** compiled program; with ``grad=`` its pathwise
@@ -23,7 +23,7 @@ sequential scan over chunks, each chunk ``vmap``-ed. ``chunk="auto"`` is the num
 per speed (seeds × holes) on CPU — the vectorisation the one-speed-at-a-time loop already uses
 (:func:`gearpd_jax._design.ensemble_dissipation`), so the batch does the same arithmetic as the
 loop, minus the loop's per-speed compilations and dispatches (on XLA:CPU a wider vmap of the
-contact kernels ran slower than a loop, see issue 4 and ``benchmarks/batch.py``) — and the whole
+contact kernels ran slower than a loop, ``benchmarks/batch.py``) — and the whole
 local batch on accelerators, where width is what makes them fast. Pair lists do not defeat the
 batch: ``run_blocks`` rebuilds once per block unconditionally, so there is no data-dependent
 ``lax.cond`` for ``vmap`` to turn into "rebuild every step".

@@ -12,6 +12,8 @@ from __future__ import annotations
 import itertools
 import sys
 
+from optimize._cli import add_target_arguments
+
 from ._config import settle_arg
 from .cli import _SIM_OPTIONS
 
@@ -37,12 +39,7 @@ def add_subparsers(sub) -> None:
     g.add_argument("--seeds", type=int, default=2, help="packing seeds 0 … n−1 per case" + _D)
     g.add_argument("--seed-list", default=None, help="these seeds instead, a,b,c (one process per "
                    "list on a multi-core machine, each with its own --out)")
-    g.add_argument("--target-stderr", type=float, default=None, metavar="REL",
-                   help="add seeds to each case (the next unused ones, up to --max-seeds) until "
-                   "the standard error of its mean dissipation per cycle is below REL × the mean, "
-                   "e.g. 0.1 (default: the --seeds given, no more)")
-    g.add_argument("--max-seeds", type=int, default=32,
-                   help="the most seeds a case tries with --target-stderr" + _D)
+    add_target_arguments(g, "add seeds to each case (the next unused ones)")
     g.add_argument("--max-cases", type=int, default=None, help="run a grid of more cases than "
                    "1000 (the default limit, against a mistyped range)")
     g.add_argument("--periods", type=float, default=None, help="measured window in mesh periods of "

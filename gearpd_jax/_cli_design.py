@@ -1,4 +1,4 @@
-"""``gearpd optimize`` and ``gearpd sweep`` (issue 4). :func:`add_subparsers` registers both on an
+"""``gearpd optimize`` and ``gearpd sweep``. :func:`add_subparsers` registers both on an
 ``argparse`` subparsers object (hooked into :mod:`gearpd_jax.cli` like ``_cli_gear``)."""
 
 from __future__ import annotations
@@ -7,7 +7,13 @@ import sys
 
 from ._config import settle_arg
 
-from optimize._cli import check_grid_size, default_excitation, parse_range, print_result
+from optimize._cli import (
+    add_target_arguments,
+    check_grid_size,
+    default_excitation,
+    parse_range,
+    print_result,
+)
 
 from ._outputs import check_out_file, check_plot_path
 
@@ -101,12 +107,7 @@ def add_subparsers(subparsers) -> None:
                     help="auto (settle until stationary, one pilot run per speed) or a settling "
                          "time, s" + _D)
     sw.add_argument("--seeds", type=int, default=2, help="ensemble size" + _D)
-    sw.add_argument("--target-stderr", type=float, default=None, metavar="REL",
-                    help="re-run a case with more seeds (up to --max-seeds) until the standard "
-                         "error of its mean dissipation per cycle is below REL × the mean, e.g. "
-                         "0.1 (default: --seeds only)")
-    sw.add_argument("--max-seeds", type=int, default=32,
-                    help="the largest ensemble --target-stderr grows a case to" + _D)
+    add_target_arguments(sw, "re-run a case with more seeds (a new row)")
     sw.add_argument("--holes", type=int, default=1, help="1 or the gear's 8 holes" + _D)
     sw.add_argument("--excitation", default=None, help="gear (default), sine or none")
     sw.add_argument("--hole-depth-mm", type=float, default=None,

@@ -1,4 +1,4 @@
-"""The design relaxation and the design objective (issue 4).
+"""The design relaxation and the design objective.
 
 Design variables (physical units of the CLI): particle diameter ``d`` (mm), filling rate ``ψ``,
 restitution ``e`` and, optionally, sliding friction ``μ``. Bounds (:data:`BOUNDS`) are handled by

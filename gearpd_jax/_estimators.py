@@ -1,4 +1,4 @@
-"""Gradient estimators of the ensemble design objective (issue 4), selectable by name.
+"""Gradient estimators of the ensemble design objective, selectable by name.
 
 All return a :class:`GradientEstimate` of the ensemble-mean dissipation per mesh cycle (J per
 cycle) with respect to the varied design variables in their physical units (``diameter`` in mm,
@@ -11,7 +11,7 @@ windowed costs are measured wall-clock ratios).
   kernel's C++ dual-number block, ``Model.tangent="native"``: the value and every varied
   variable's derivative in one pass, ~1.5 forward runs for one variable, ~2 for three).
   Exact for the simulated rollout, and *useful only on short horizons* (about 1 ms of dense-bed
-  contact dynamics; beyond that the tangent of the chaotic bed grows exponentially, see issue 4).
+  contact dynamics; beyond that the tangent of the chaotic bed grows exponentially, docs/design.md).
   The tool for calibrating contact parameters on impacts.
 * ``fd`` — central finite differences of the ensemble mean with common random packings (the same
   seeds and initial positions on both sides, one slot set for the stencil); the standard error is

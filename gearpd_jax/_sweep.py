@@ -1,4 +1,4 @@
-"""Resumable speed × diameter sweeps of the design objective (issue 4, ``gearpd sweep``).
+"""Resumable speed × diameter sweeps of the design objective (``gearpd sweep``).
 
 Every case (rpm, diameter, fill) is the ensemble objective of :mod:`gearpd_jax._design` (the same
 relaxed model as the design search, ``vmap`` over seeds and holes).

@@ -14,7 +14,7 @@
 # and `--compare-bruteforce` sweeps the same objective over a diameter grid with the same model
 # and ensemble.
 #
-# **Recorded run** (issue 4's done-criterion (a) at full size): 600 rpm, load class 4, gear
+# **Recorded run** (criterion (a) of docs/design.md at full size): 600 rpm, load class 4, gear
 # excitation, one 15 × 30 mm hole, ψ = 0.6, e = 0.7, seeds 0 and 1, 5 ms settling, 10 ms
 # measured, grid 1–9 mm, three starts (5, 2.6 and 7.4 mm), box coordinates:
 #

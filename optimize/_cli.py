@@ -1,4 +1,4 @@
-"""Options and driver of ``python -m optimize`` / ``gearpd optimize`` (issue 4)."""
+"""Options and driver of ``python -m optimize`` / ``gearpd optimize``."""
 
 from __future__ import annotations
 
@@ -68,6 +68,17 @@ def parse_grid(text: str, option: str, variable: str, unit: str = "") -> list[fl
     return vals
 
 
+def add_target_arguments(p, what: str) -> None:
+    """``--target-stderr REL`` and ``--max-seeds N`` (``cases``, ``sweep``, ``optimize``);
+    ``what`` says what each command does to meet the target."""
+    p.add_argument("--target-stderr", type=float, default=None, metavar="REL",
+                   help=f"{what}, up to --max-seeds, until the standard error of its mean "
+                        "dissipation per cycle is below REL × the mean, e.g. 0.1 (default: --seeds "
+                        "only)")
+    p.add_argument("--max-seeds", type=int, default=32,
+                   help="the largest ensemble --target-stderr grows to (default 32)")
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rpm", type=float, default=600.0, help="gear speed, rev/min (default 600)")
     p.add_argument("--load-class", type=int, default=4,
@@ -117,12 +128,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--seeds", type=int, default=4, 
                    help="ensemble size (packings; default 4, `gearpd sweep` uses 2)")
     p.add_argument("--holes", type=int, default=1, help="1 or the gear's 8 holes (default 1)")
-    p.add_argument("--target-stderr", type=float, default=None, metavar="REL",
-                   help="evaluate the optimum found (and each brute-force design) again with more "
-                        "seeds, up to --max-seeds, until the standard error of its mean "
-                        "dissipation per cycle is below REL × the mean (default: --seeds only)")
-    p.add_argument("--max-seeds", type=int, default=32,
-                   help="the largest ensemble --target-stderr grows to (default 32)")
+    add_target_arguments(p, "evaluate the optimum found (and each brute-force design) again with "
+                         "more seeds")
     p.add_argument("--settle", type=settle_arg, default="auto",
                    help="auto (default: the settle a pilot run of the centre design needs to "
                         "reach a stationary dissipation per cycle, shared by its stencil) or a "

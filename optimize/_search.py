@@ -1,4 +1,4 @@
-"""The optax design search and the brute-force sweep it is compared with (issue 4).
+"""The optax design search and the brute-force sweep it is compared with.
 
 The search maximises the ensemble-mean dissipation per mesh cycle over the varied design variables
 with Adam on ``-f`` in one of two coordinates (``transform``):

@@ -1,4 +1,4 @@
-"""Batched evaluation over speeds (issue 4): one compiled program for speeds × seeds equals the
+"""Batched evaluation over speeds: one compiled program for speeds × seeds equals the
 one-speed-at-a-time loop, its batched gradient matches finite differences, the batch sharded
 over two CPU devices equals the unsharded batch, the large-sphere count cap, and the batched
 sweep's resume."""

@@ -1,4 +1,4 @@
-"""Design relaxation (issue 4): bounds transform, slot weights, exactness at integer N,
+"""Design relaxation: bounds transform, slot weights, exactness at integer N,
 continuity of the ensemble objective in the filling rate."""
 
 import equinox as eqx

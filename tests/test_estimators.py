@@ -1,4 +1,4 @@
-"""Gradient estimators (issue 4): exact autodiff on a short horizon (forward = reverse = central
+"""Gradient estimators: exact autodiff on a short horizon (forward = reverse = central
 differences), vmap of the gradient = gradient of vmap, and the long-horizon windowed estimator
 against ensemble finite differences with common random packings on a tiny case."""
 

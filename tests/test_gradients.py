@@ -1,7 +1,7 @@
 """Gradients of a short rollout's dissipated energy: reverse = forward = central differences.
 
 Short horizon (400 steps of a bed of 8 impacting spheres, friction and rolling resistance on):
-the pathwise derivative is valid here; see issue 4 for long horizons."""
+the pathwise derivative is valid here; see docs/design.md for long horizons."""
 
 import jax
 import jax.numpy as jnp

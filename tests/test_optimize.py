@@ -1,5 +1,5 @@
 """The design search loop, the brute-force comparison, the sweep's resume, and the CLIs' input
-errors (issue 4). The optimiser is tested on an objective with a known maximum (the estimator is
+errors. The optimiser is tested on an objective with a known maximum (the estimator is
 replaced by an exact one); the sweep's resume with a counting stand-in for the evaluation."""
 
 import csv

@@ -13,7 +13,7 @@ from gearpd_jax import _packing as P
 HOLE_R = 7.5e-3  # the 15 mm hole
 
 
-# --- reference: random_packing's lattice path as it was before the grown fallback -------------
+# --- reference: random_packing's lattice path, verbatim (its packings stay bit for bit) ---
 
 def _ref_fcc_sites(radius, hole_radius, half_depth, spacing, shift):
     a = spacing * math.sqrt(2.0)
