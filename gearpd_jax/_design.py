@@ -432,7 +432,9 @@ def measure_member(model, s, n_blocks: int, checkpoint: bool = True) -> tuple:
     s, rec = run_blocks(model, s, n_blocks, checkpoint)
     per_block = rec.dissip_normal + rec.dissip_tangential + rec.dissip_rolling
     led = s.ledger
-    bad = health_code(led)
+    # a block's path is checked by the rebuild after it: the window's last block is checked here
+    last = _pairs.skin_violated(s.pairs, model.skin, model.occupancy)
+    bad = health_code(led) | jnp.where(last, 2, 0).astype(jnp.int32)
     return s, MemberResult(led.dissipated, per_block, bad)
 
 

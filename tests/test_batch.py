@@ -85,6 +85,7 @@ def test_batched_gradient_matches_fd_and_reverse():
     np.testing.assert_allclose(fwd.grad_per_cycle[:2, 0], (fd * scale)[:2], rtol=1e-3)
 
 
+@pytest.mark.slow  # 20 s: the scale-out path (a subprocess with two CPU devices)
 def test_sharded_over_two_cpu_devices_equals_unsharded(batched, tmp_path):
     _, ev = batched
     script = textwrap.dedent(f"""

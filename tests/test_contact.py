@@ -234,7 +234,9 @@ def _jax_oblique(theta_deg, coulomb, friction_smoothing=0.0, mu=0.3, e=0.7, v=1.
     return float(s.vel[0, 2]) / vn, float(s.vel[0, 0]) / vt, float(s.angvel[0, 1])
 
 
-@pytest.mark.parametrize("theta", [5.0, 30.0, 80.0], ids=["stick", "mixed", "slide"])
+@pytest.mark.parametrize("theta", [5.0, pytest.param(30.0, marks=pytest.mark.slow),
+                                   pytest.param(80.0, marks=pytest.mark.slow)],
+                         ids=["stick", "mixed", "slide"])
 def test_liggghts_coulomb_matches_independent_integrator(theta):
     ref = _numpy_oblique(theta)
     got = _jax_oblique(theta, "liggghts")

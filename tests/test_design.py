@@ -145,3 +145,22 @@ def test_a_tripped_stencil_is_rerun_once_then_raises_naming_the_flag(monkeypatch
     with pytest.raises(FloatingPointError, match="skin violation in 1 of 2"):
         D.run_stencil(None, [(4.0, 0.6, 0.7)])
     assert len(calls) == 2
+
+
+def test_the_windows_last_block_is_skin_checked():
+    """A block's path is checked by the rebuild after it; the window's last block has none, so
+    the member's final pair state is checked: a bed moving 0.3 mm in one block (skin / 2 =
+    0.15 mm for 3 mm spheres) is flagged (code 2) in a window of that one block; a bed at rest
+    is not."""
+    spec = D.DesignSpec(rpm=600, excitation="sine", seeds=(0,), settle=0.0, duration=1e-4,
+                        config={"hole_depth_mm": 10.0})
+    x = (3.0, 0.6, 0.7)
+    prep = D.prepare(spec, [x])
+    model = D.design_model(prep, jnp.asarray(x), prep.angles[0])
+    rest = D.start_state(prep, model, prep.pos[0])
+    _, res = D.measure_member(model, rest, 1)
+    assert int(res.bad) & 2 == 0
+    v = 0.3e-3 / (model.rebuild_every * float(model.dt))
+    moving = eqx.tree_at(lambda st: st.vel, rest, jnp.zeros_like(rest.vel).at[:, 0].set(v))
+    _, res = D.measure_member(model, moving, 1)
+    assert int(res.bad) & 2

@@ -259,13 +259,13 @@ def test_cadences_agree_to_round_off_slow(monkeypatch, kernel):
 # -- a skin violation in a chunk's last block ------------------------------------------------
 
 def test_skin_violation_in_a_chunks_last_block_is_rerun(monkeypatch):
-    """A block is skin-checked by the rebuild after it, so the last block of a chunk used to be
-    checked only by the next chunk: its (possibly incomplete) list was accepted, and the next
-    chunk's re-runs, all starting from the same over-skin path, halved the cadence down to 1 and
-    raised a false "moved more than half the skin in one step" (and before that the halving
-    itself raised a TypeError: ``eqx.tree_at`` on the static ``rebuild_every``). Chunks of one
-    block (settle = 0) and a 6 m/s bed at rebuild_every = 100 (0.3 mm > skin / 2 = 0.25 mm per
-    block): the first chunk must be re-run once at 50, and the run equal one made at 50."""
+    """A block is skin-checked by the rebuild after it, so a chunk's last block is checked at
+    the chunk's end: left to the next chunk, its (possibly incomplete) list would be accepted and
+    the next chunk's re-runs, all starting from the same over-skin path, would halve the cadence
+    down to 1 and raise a false "moved more than half the skin in one step". The halving itself
+    must work on the static ``rebuild_every``. Chunks of one block (settle = 0) and a 6 m/s bed at
+    rebuild_every = 100 (0.3 mm > skin / 2 = 0.25 mm per block): the first chunk must be re-run
+    once at 50, and the run equal one made at 50."""
     kernel = "native" if _native.available() else "jax"
     cfg = CFG.replace(settle=0.0, duration=1000 * DT)
     _, pos, _ = build(cfg)

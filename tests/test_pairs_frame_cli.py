@@ -120,7 +120,8 @@ def test_cli_json_result_object(tmp_path, capsys):
     from gearpd_jax import cli
 
     cfgf = tmp_path / "case.toml"
-    cfgf.write_text("diameter_mm = 3.0\nhole_depth_mm = 10.0\nduration = 0.0005\nsettle = 0.0005\n")
+    cfgf.write_text("diameter_mm = 3.0\nhole_depth_mm = 10.0\nduration = 0.0005\nsettle = 0.0005\n"
+                    "excitation = 'sine'\n")
     rc = cli.main(["simulate", "--config", str(cfgf), "--json", "--no-progress", "--out",
                    str(tmp_path / "o")])
     out = capsys.readouterr()

@@ -146,6 +146,7 @@ def test_xiao2016_preset_against_the_paper(xiao):
         assert m["speed_min"] * DEG < 3600 < m["speed_max"] * DEG
 
 
+@pytest.mark.slow  # 35 s
 def test_fluctuation_gradients_match_central_differences():
     # Through the DEM excitation, so this also checks that make_gear_excitation is
     # differentiable with respect to rpm and load torque. Short start-up to stay quick: the
