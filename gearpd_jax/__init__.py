@@ -14,7 +14,8 @@ Public API (all SI units unless a name says otherwise):
 * :func:`build`, :func:`allocate_pairs`, :func:`initial_state`, :func:`run_blocks`,
   :func:`step` — the pure functional core (jit / grad / vmap);
 * :class:`Model`, :class:`State`, :class:`Material`, :class:`Cavity`, :class:`CarrierParams`;
-* contact laws :class:`HertzMindlin`, :class:`LinearSpringDashpot`;
+* contact laws :class:`HertzMindlin`, :class:`LinearSpringDashpot`,
+  :class:`TabulatedSpringDashpot` (the paper's Table 4);
 * excitations :class:`AbstractExcitation`, :class:`ConstantSpeed`, :class:`SineShaker`,
   :class:`Kinematics`, and the gear mesh: :func:`make_gear_excitation`, :class:`GearExcitation`;
 * the gear model: :class:`GearPair`, :func:`mesh_stiffness`, :func:`mean_mesh_stiffness`,
@@ -64,6 +65,7 @@ _EXPORTS = {
     "AbstractContactLaw": ("_contact", "AbstractContactLaw"),
     "HertzMindlin": ("_contact", "HertzMindlin"),
     "LinearSpringDashpot": ("_contact", "LinearSpringDashpot"),
+    "TabulatedSpringDashpot": ("_contact", "TabulatedSpringDashpot"),
     "carrier_params_at": ("_carrier_params", "carrier_params_at"),
     "equivalent_mass": ("_carrier_params", "equivalent_mass"),
     "mass_eq10": ("_carrier_params", "mass_eq10"),

@@ -8,9 +8,11 @@ import sys
 from ._config import settle_arg
 
 from optimize._cli import (
+    add_model_arguments,
     add_target_arguments,
     check_grid_size,
     default_excitation,
+    model_config,
     parse_range,
     print_result,
 )
@@ -27,7 +29,7 @@ def run_sweep(args) -> int:
     check_out_file(args.out, "sweep")
     if args.plot is not None:
         check_plot_path(args.plot)
-    cfg = {}
+    cfg = model_config(args)
     if args.hole_depth_mm is not None:
         cfg["hole_depth_mm"] = args.hole_depth_mm
     try:
@@ -41,7 +43,9 @@ def run_sweep(args) -> int:
         flag = {"rpm": "--rpm", "diameters_mm": "--diameters-mm", "seeds": "--seeds",
                 "fill": "--fill", "restitution": "--restitution", "holes": "--holes",
                 "load_class": "--load-class", "duration": "--duration", "settle": "--settle",
-                "target_stderr": "--target-stderr", "max_seeds": "--max-seeds"}.get(name)
+                "target_stderr": "--target-stderr", "max_seeds": "--max-seeds",
+                "diameter_mm": "--diameters-mm", "fill_basis": "--fill-basis", "law": "--law",
+                "out_path": "--out"}.get(name)
         raise ValueError(f"{flag}:{rest}" if flag else str(e)) from None
     print(f"gearpd: {len(rows)} case(s) computed, written to {args.out}", file=sys.stderr)
     from ._plot import plot_sweep_table, read_sweep_csv
@@ -112,6 +116,7 @@ def add_subparsers(subparsers) -> None:
     sw.add_argument("--excitation", default=None, help="gear (default), sine or none")
     sw.add_argument("--hole-depth-mm", type=float, default=None,
                     help="hole depth (mm; default: the paper's 30 mm)")
+    add_model_arguments(sw)
     sw.add_argument("--out", required=True, help="CSV file (appended; resumed if it exists)")
     sw.add_argument("--max-cases", type=int, default=None, help="run a sweep of more (rpm, "
                     "diameter) cases than 1000 (the default limit, against a mistyped range)")

@@ -15,7 +15,11 @@ from typing import Any
 
 FRAMES = ("full", "paper")
 EXCITATIONS = ("none", "sine", "gear")
-LAWS = ("hertz", "linear")
+LAWS = ("hertz", "linear", "table4")
+# How the filling rate ψ sets the particle count (gearpd_jax._packing.particle_count)
+FILL_BASES = ("bulk", "solid")
+# Table 4's diameters (mm): the range over which law "table4" interpolates its coefficients
+TABLE4_RANGE_MM = (1.0, 9.0)
 # Coulomb cap of the tangential spring (gearpd_jax._contact.COULOMB_FORMS; kept here jax-free)
 TANGENTIAL = ("trial", "liggghts")
 GEAR_PRESETS = ("physical", "xiao2016")
@@ -29,8 +33,12 @@ class SimulationConfig:
 
     Attributes (units in the names; see the module docstring):
         diameter_mm: particle diameter (default 3 mm).
-        fill: filling rate ψ in (0, 1], bulk bed volume over cavity volume.
-        bed_fraction: solid fraction of the bed φ_bed (N = round(ψ φ_bed V / v_p)).
+        fill: filling rate ψ in (0, 1], read as ``fill_basis`` says.
+        fill_basis: ``bulk`` (default: ψ is the bulk bed volume over the cavity volume,
+            N = round(ψ φ_bed V / v_p)) or ``solid`` (ψ is the spheres' own volume over the
+            cavity volume, N = round(ψ V / v_p), capped at the densest count the packing
+            generator places for the seed; the cap is reported as ``fill_capped``).
+        bed_fraction: solid fraction of the bed φ_bed (bulk basis only).
         restitution: coefficient of restitution e in (0, 1].
         friction: sliding friction μ ≥ 0.
         rolling_friction: rolling friction μ_r ≥ 0 (0 switches rolling resistance off).
@@ -60,7 +68,10 @@ class SimulationConfig:
             that swing: docs/steady_state.md).
         dt: time step, s (None: from the Hertz contact and Rayleigh times).
         seed: packing seed. precision: 64 or 32 (bits).
-        law: ``hertz`` or ``linear`` (the paper's Eq. 5).
+        law: ``hertz``, ``linear`` (the paper's Eq. 5, k from Eq. 15 and damping from e) or
+            ``table4`` (Eq. 5 with k_n, k_s, c_n, c_s exactly as the paper's Table 4 lists them,
+            interpolated linearly in d over its 1–9 mm; ``restitution`` is then unused, the
+            table's c_n sets the damping: see :mod:`gearpd_jax._table4`).
         carrier: put the hole on the equivalent carrier (Eq. 2) and report De (Eq. 17).
         carrier_mass, carrier_stiffness, carrier_damping: Me (kg), Ke (N/m), Ce (N·s/m);
             None: the paper's values at this speed.
@@ -75,6 +86,7 @@ class SimulationConfig:
 
     diameter_mm: float = 3.0
     fill: float = 0.6
+    fill_basis: str = "bulk"
     bed_fraction: float = 0.6
     restitution: float = 0.7
     friction: float = 0.3
@@ -132,20 +144,17 @@ class SimulationConfig:
 
     @classmethod
     def from_toml(cls, path) -> "SimulationConfig":
-        """Read a TOML file with the same keys (a ``[simulate]`` table or top level)."""
-        try:
-            with open(path, "rb") as fh:
-                data = tomllib.load(fh)
-        except OSError as exc:
-            raise ValueError(f"config: cannot read {path}: {exc.strerror}") from None
-        except tomllib.TOMLDecodeError as exc:
-            raise ValueError(f"config: {path} is not valid TOML: {exc}") from None
-        if "simulate" in data and isinstance(data["simulate"], dict):
-            data = data["simulate"]
-        return cls.from_dict(data)
+        """Read a TOML file with the same keys (a ``[simulate]`` table or top level), or a
+        shipped configuration by name (:data:`SHIPPED`, e.g. ``"xiao2016-paper"``)."""
+        return cls.from_dict(read_toml(path))
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
+
+    @property
+    def count_fraction(self) -> float:
+        """The solid fraction N counts with: φ_bed on the bulk basis, 1 on the solid basis."""
+        return float(self.bed_fraction) if self.fill_basis == "bulk" else 1.0
 
     @property
     def auto_settle(self) -> bool:
@@ -156,6 +165,45 @@ class SimulationConfig:
     def settle_horizon(self) -> float:
         """The longest settle this case can run, s: ``settle`` or, when automatic, ``settle_max``."""
         return float(self.settle_max) if self.auto_settle else float(self.settle)
+
+
+#: Configurations shipped with the package (``gearpd_jax/configs/NAME.toml``), by name.
+SHIPPED = ("xiao2016-paper",)
+#: Keys a sweep or a search sets itself (its design variables and operating point).
+DESIGN_KEYS = ("diameter_mm", "fill", "restitution", "rpm", "load_class", "excitation", "settle",
+               "duration", "seed")
+
+
+def config_path(path) -> str:
+    """``path``, or the shipped configuration of that name when no such file exists."""
+    import os  # noqa: PLC0415
+
+    if not os.path.exists(path) and str(path) in SHIPPED:
+        return os.path.join(os.path.dirname(__file__), "configs", f"{path}.toml")
+    return str(path)
+
+
+def read_toml(path) -> dict:
+    """The keys of a configuration file (or a shipped one by name), validated as a config."""
+    path = config_path(path)
+    try:
+        with open(path, "rb") as fh:
+            data = tomllib.load(fh)
+    except OSError as exc:
+        raise ValueError(f"config: cannot read {path}: {exc.strerror} (shipped configurations: "
+                         f"{', '.join(SHIPPED)})") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise ValueError(f"config: {path} is not valid TOML: {exc}") from None
+    if "simulate" in data and isinstance(data["simulate"], dict):
+        data = data["simulate"]
+    SimulationConfig.from_dict(data)  # unknown keys and bad values, named
+    return {k.replace("-", "_"): v for k, v in data.items()}
+
+
+def design_config(path) -> dict:
+    """A configuration file's model keys for a sweep or a search: everything but the design
+    variables and the operating point (:data:`DESIGN_KEYS`), which their own options set."""
+    return {k: v for k, v in read_toml(path).items() if k not in DESIGN_KEYS}
 
 
 def settle_arg(text: str):
@@ -217,6 +265,12 @@ def validate(c: SimulationConfig) -> None:
         raise ValueError(f"gear_preset: unknown preset {c.gear_preset!r}; expected one of {GEAR_PRESETS}")
     if c.law not in LAWS:
         raise ValueError(f"law: unknown contact law {c.law!r}; expected one of {LAWS}")
+    lo, hi = TABLE4_RANGE_MM
+    if c.law == "table4" and not lo <= c.diameter_mm <= hi:
+        raise ValueError(f"diameter_mm: law 'table4' tabulates {lo:g}–{hi:g} mm, got "
+                         f"{c.diameter_mm!r} mm (use law 'linear' for Eq. 15's stiffness at any size)")
+    if c.fill_basis not in FILL_BASES:
+        raise ValueError(f"fill_basis: unknown basis {c.fill_basis!r}; expected one of {FILL_BASES}")
     _num("sine_accel", c.sine_accel, 0)
     _num("sine_freq", c.sine_freq, 0)
     _num("hole_angle_deg", c.hole_angle_deg)

@@ -17,6 +17,11 @@ Laws:
 * :class:`LinearSpringDashpot` — the paper's Eq. 5: F_n = k δ + c δ̇ with k = 4/3 E*√R*
   (Eq. 15's constant used as a linear stiffness, N/m, as the paper does), c = 2ζ√(m* k),
   ζ = −β; k_s = γ k (Eq. 14), c_s = 2ζ√(m* k_s).
+* :class:`TabulatedSpringDashpot` — Eq. 5 with the paper's Table 4 coefficients (law
+  ``table4``, :mod:`gearpd_jax._table4`): F_n = k_n δ + c_n δ̇, k_t = k_s, γ_t = c_s, the same
+  for every contact of the bed. Its props carry the table's values in the linear law's slots:
+  ``e_star`` = k_n (N/m), ``g_star`` = c_n (N·s/m), ``kt_ratio`` = k_s/k_n, and
+  c_s = c_n / (k_s/k_n) (the table's own pattern); ``beta`` is unused.
 
 Both: tangential spring ξ with history (ξ ← ξ rotated into the current tangent plane, its length
 kept, + v_t dt; reset when the contact opens) and a Coulomb cap in one of two forms, the static
@@ -256,4 +261,16 @@ class LinearSpringDashpot(AbstractContactLaw):
         return k * d, gamma_n, k_t, gamma_t, 0.5 * k * d * d
 
 
-CONTACT_LAWS = {"hertz": HertzMindlin, "linear": LinearSpringDashpot}
+class TabulatedSpringDashpot(AbstractContactLaw):
+    """The paper's Table 4 coefficients in Eq. 5 (module docstring: what the props carry)."""
+
+    def coefficients(self, d, p: ContactProps):
+        k = p.e_star * jnp.ones_like(d)
+        k_t = p.kt_ratio * k
+        on = (d > 0).astype(d.dtype)
+        gamma_n = p.g_star * on
+        gamma_t = p.g_star / p.kt_ratio * on
+        return k * d, gamma_n, k_t, gamma_t, 0.5 * k * d * d
+
+
+CONTACT_LAWS = {"hertz": HertzMindlin, "linear": LinearSpringDashpot, "table4": TabulatedSpringDashpot}

@@ -348,7 +348,7 @@ def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: flo
     if dt is not None:
         cfg = cfg.replace(dt=float(dt))
     hole_r, depth = cfg.hole_diameter_mm * 0.5e-3, cfg.hole_depth_mm * 1e-3
-    counts = [float(continuous_count(x[0] * 1e-3, x[1], hole_r, depth, cfg.bed_fraction)) for x in designs]
+    counts = [float(continuous_count(x[0] * 1e-3, x[1], hole_r, depth, cfg.count_fraction)) for x in designs]
     need = max(slots_for(c) for c in counts)
     explicit = n_slots is not None
     n_slots = need if n_slots is None else int(n_slots)
@@ -371,7 +371,7 @@ def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: flo
     meas_blocks = max(1, math.ceil(spec.duration / dt / m))
     angles = cfg.hole_angle_deg * math.pi / 180 + 2 * math.pi * np.arange(spec.holes) / spec.holes
     return Prepared(model, jnp.asarray(pos), jnp.asarray(angles), pairs, settle_blocks, meas_blocks,
-                    hole_r, depth, cfg.bed_fraction, spec.mesh_period, meas_blocks * m * dt, n_cap,
+                    hole_r, depth, cfg.count_fraction, spec.mesh_period, meas_blocks * m * dt, n_cap,
                     settle_blocks * m * dt, cycle, revolution_cycles(cfg.rpm, cycle, cfg.frame,
                                                                      cfg.gravity))
 

@@ -78,7 +78,8 @@ class GradientEstimate(NamedTuple):
     ``backward``, ``one-sided``; empty for the autodiff / windowed estimators) and
     ``value_stderr`` the standard error of ``value`` over the ensemble (NaN where not known);
     ``samples`` (S, k) the per-member gradients whose mean ``grad`` is (``fd``, ``windowed``:
-    one row per packing seed; ``None`` for the others) — for bootstrap or sub-ensemble studies."""
+    one row per packing seed; ``None`` for the others) — for bootstrap or sub-ensemble studies;
+    ``settle_s`` the settle the ensemble ran, s (``"auto"`` resolved by the stencil's pilot)."""
 
     value: float
     grad: np.ndarray
@@ -89,6 +90,7 @@ class GradientEstimate(NamedTuple):
     stencil: tuple = ()
     value_stderr: float = float("nan")
     samples: np.ndarray | None = None
+    settle_s: float = float("nan")
 
 
 def _design_tuple(x):
@@ -165,7 +167,8 @@ def _autodiff(spec, x, vary, mode, prep=None):
     elapsed = time.perf_counter() - t0
     check_bad(bad, f"{mode} gradient")
     cost = elapsed / _forward_time(prep, x)
-    return GradientEstimate(float(val), np.asarray(g), np.full(len(vary), np.nan), cost, mode, tuple(vary))
+    return GradientEstimate(float(val), np.asarray(g), np.full(len(vary), np.nan), cost, mode, tuple(vary),
+                            settle_s=prep.settle_s)
 
 
 def _stencil_eval(spec, designs, n_slots=None):
@@ -223,7 +226,8 @@ def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL):
         per_seed.append(diff)
     return GradientEstimate(float(tot[0].mean()), np.asarray(g), np.asarray(se),
                             float(len(designs)), "fd", tuple(vary),
-                            tuple(p[1] for p in plan), _se_mean(tot[0]), np.stack(per_seed, axis=1))
+                            tuple(p[1] for p in plan), _se_mean(tot[0]), np.stack(per_seed, axis=1),
+                            prep.settle_s)
 
 
 def _spsa(spec, x, vary, c_rel=DEFAULT_STEP_REL, directions=4, seed=0):
@@ -258,7 +262,7 @@ def _spsa(spec, x, vary, c_rel=DEFAULT_STEP_REL, directions=4, seed=0):
     se = samples.std(axis=0, ddof=1) / math.sqrt(directions) if directions > 1 else np.full(len(vary), np.nan)
     stencil = tuple(s if s != "central" else ("one-sided" if one_sided else "central") for s in sides)
     return GradientEstimate(float(tot[0]), samples.mean(axis=0), se, float(len(designs)), "spsa",
-                            tuple(vary), stencil, _se_mean(seeds_tot[0]))
+                            tuple(vary), stencil, _se_mean(seeds_tot[0]), settle_s=prep.settle_s)
 
 
 def settled_states(prep: Prepared, x):
@@ -324,7 +328,7 @@ def _windowed(spec, x, vary, window_blocks=10, windows=4, prep=None):
     se = g_seed.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.full(len(vary), np.nan)
     cost = elapsed / _forward_time(prep, x)
     return GradientEstimate(value, g_seed.mean(axis=0), se, cost, "windowed", tuple(vary),
-                            samples=np.asarray(g_seed))
+                            samples=np.asarray(g_seed), settle_s=prep.settle_s)
 
 
 def estimate_gradient(name: str, spec: DesignSpec, x, vary=("diameter",), **options) -> GradientEstimate:

@@ -27,7 +27,13 @@ from jax import Array
 
 from . import _native
 from ._cavity import wall_geometry
-from ._contact import ContactGeometry, ContactProps, HertzMindlin, LinearSpringDashpot
+from ._contact import (
+    ContactGeometry,
+    ContactProps,
+    HertzMindlin,
+    LinearSpringDashpot,
+    TabulatedSpringDashpot,
+)
 from ._smooth import safe_div, safe_norm
 
 
@@ -154,7 +160,7 @@ def contacts_reference(law, cavity, par: dict, pos, vel, angvel, r, m, inertia, 
 
 # -- native kernel ---------------------------------------------------------------------------
 
-_LAW_IDS = {HertzMindlin: 0, LinearSpringDashpot: 1}
+_LAW_IDS = {HertzMindlin: 0, LinearSpringDashpot: 1, TabulatedSpringDashpot: 2}
 _COULOMB_IDS = {"trial": 0, "liggghts": 1}  # contacts.cc Law::liggghts
 
 
@@ -166,8 +172,18 @@ def native_supports(model) -> bool:
 
 
 def _param_values(model) -> dict:
-    e_pp, g_pp, kt_pp = model.pp_moduli()
-    e_pw, g_pw, kt_pw = model.pw_moduli()
+    if isinstance(model.law, TabulatedSpringDashpot):
+        # Table 4 has one row per diameter for every contact: k_n, c_n and k_s/k_n at the bed's
+        # (monodisperse) diameter, in the slots TabulatedSpringDashpot reads
+        from ._table4 import coefficients  # noqa: PLC0415
+
+        k_n, k_s, c_n = coefficients(2.0 * jnp.mean(model.radius), jnp)
+        e_pp = e_pw = k_n
+        g_pp = g_pw = c_n
+        kt_pp = kt_pw = k_s / k_n
+    else:
+        e_pp, g_pp, kt_pp = model.pp_moduli()
+        e_pw, g_pw, kt_pw = model.pw_moduli()
     c = model.cavity
     return dict(e_pp=e_pp, g_pp=g_pp, kt_pp=kt_pp, e_pw=e_pw, g_pw=g_pw, kt_pw=kt_pw,
                 beta=model.beta, mu=model.friction, mu_roll=model.rolling_friction, dt=model.dt,

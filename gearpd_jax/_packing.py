@@ -37,7 +37,10 @@ import numpy as np
 
 def particle_count(diameter: float, fill: float, hole_radius: float, hole_depth: float,
                    bed_fraction: float = 0.6) -> int:
-    """N = round(ψ · φ_bed · V_cavity / v_particle); all lengths in m."""
+    """N = round(ψ · φ_bed · V_cavity / v_particle); all lengths in m.
+
+    ``bed_fraction``: φ_bed on the bulk basis (ψ a bulk bed volume); 1 on the solid basis (ψ
+    the spheres' own volume), :attr:`SimulationConfig.count_fraction`."""
     v_cav = math.pi * hole_radius**2 * hole_depth
     v_p = math.pi / 6.0 * diameter**3
     return int(round(fill * bed_fraction * v_cav / v_p))

@@ -38,7 +38,7 @@ from ._materials import (
     rayleigh_time,
 )
 from ._model import Model
-from ._packing import particle_count, random_packing
+from ._packing import densest_count, particle_count, random_packing
 from ._steady import cycle_time, per_cycle_series, revolution_cycles, stationarity
 
 MAX_OVERLAP_RATIO = 0.1
@@ -74,6 +74,11 @@ def time_step_bounds(cfg: SimulationConfig, v_char: float) -> tuple[float, float
              (r, m, float(effective_youngs(mat, wall)))]
     if cfg.law == "hertz":
         tc = min(hertz_contact_time(rr, mm, ee, v_char) for rr, mm, ee in cases)
+    elif cfg.law == "table4":  # one k_n for every contact; undamped: the shortest contact
+        from ._table4 import coefficients  # noqa: PLC0415
+
+        k_n = float(coefficients(2 * r)[0])
+        tc = min(math.pi * math.sqrt(mm / k_n) for _, mm, _ in cases)
     else:
         tc = min(linear_contact_time(4.0 / 3.0 * ee * math.sqrt(rr), mm, cfg.restitution)
                  for rr, mm, ee in cases)
@@ -111,7 +116,7 @@ def estimate(cfg: SimulationConfig) -> dict:
     most, for ``"auto"``) and of the measured window."""
     r = cfg.diameter_mm * 0.5e-3
     n = particle_count(2 * r, cfg.fill, cfg.hole_diameter_mm * 0.5e-3, cfg.hole_depth_mm * 1e-3,
-                       cfg.bed_fraction)
+                       cfg.count_fraction)
     dt = cfg.dt if cfg.dt is not None else time_step_bounds(cfg, characteristic_speed(cfg))[0]
     settle = cfg.settle_max if cfg.auto_settle else cfg.settle
     return {"n_particles": n, "memory_bytes": MEMORY_BASE_BYTES + MEMORY_PER_PARTICLE_BYTES * n,
@@ -193,7 +198,8 @@ def build(cfg: SimulationConfig, n_particles: int | None = None, stage=None):
     hole_r = cfg.hole_diameter_mm * 0.5e-3
     depth = cfg.hole_depth_mm * 1e-3
     n = n_particles if n_particles is not None else particle_count(
-        2 * r, cfg.fill, hole_r, depth, cfg.bed_fraction)
+        2 * r, cfg.fill, hole_r, depth, cfg.count_fraction)
+    n_asked = n
     if n < 1:
         raise ValueError(f"fill: {cfg.fill} gives no particle of {cfg.diameter_mm} mm in this hole")
     v_char = characteristic_speed(cfg)
@@ -205,7 +211,16 @@ def build(cfg: SimulationConfig, n_particles: int | None = None, stage=None):
         )
     stage = stage or (lambda text, part=None: None)
     stage(f"packing {n} spheres of {cfg.diameter_mm:g} mm", "packing")
-    pos = random_packing(n, r, hole_r, depth, seed=cfg.seed)
+    try:
+        pos = random_packing(n, r, hole_r, depth, seed=cfg.seed)
+    except ValueError:
+        if cfg.fill_basis != "solid" or n_particles is not None:
+            raise
+        # the solid basis asks for more than a random bed holds: capped at the densest count
+        n = densest_count(r, hole_r, depth, seed=cfg.seed)
+        stage(f"solid fill basis: {n_asked} spheres asked, {n} placed (the densest count "
+              f"for seed {cfg.seed})", "packing")
+        pos = random_packing(n, r, hole_r, depth, seed=cfg.seed)
     carrier = carrier_params(cfg)
     if cfg.excitation == "gear":
         stage(f"gear model ({cfg.gear_preset} preset, load class {cfg.load_class}, "
@@ -247,7 +262,8 @@ def build(cfg: SimulationConfig, n_particles: int | None = None, stage=None):
         r_max=r,
         box=box,
     )
-    info = dict(dt_default=dt_default, dt_safe=dt_safe, contact_time=tc, v_char=v_char)
+    info = dict(dt_default=dt_default, dt_safe=dt_safe, contact_time=tc, v_char=v_char,
+                n_requested=n_asked, fill_capped=n < n_asked)
     return model, pos, info
 
 
@@ -686,6 +702,9 @@ def _summary(cfg, runner, state, e0, t_meas0, steps, info, wall, all_steps):
         "load_class": cfg.load_class,
         "frame": cfg.frame,
         "law": cfg.law,
+        "fill_basis": cfg.fill_basis,
+        "n_particles_requested": info.get("n_requested", model.n),
+        "fill_capped": bool(info.get("fill_capped", False)),
         "steps": int(steps),
         "dt_s": float(model.dt),
         "duration_s": duration,

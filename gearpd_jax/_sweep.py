@@ -44,16 +44,18 @@ from ._design import (
 COLUMNS = ("rpm", "diameter_mm", "fill", "restitution", "load_class", "excitation", "holes",
            "seeds", "settle_s", "duration_s", "dissipated_J", "dissipated_per_cycle_J",
            "stderr_per_cycle_J", "n_particles", "n_slots", "wall_time_s", "status",
-           "n_requested", "dt_s", "settle_used_s", "steady")
+           "n_requested", "dt_s", "settle_used_s", "steady", "law", "fill_basis")
 KEY = ("rpm", "diameter_mm", "fill", "restitution", "load_class", "excitation", "holes", "seeds",
-       "settle_s", "duration_s")
+       "settle_s", "duration_s", "law", "fill_basis")
+# model choices a file written before they were columns holds at their defaults
+MODEL_DEFAULTS = {"law": "hertz", "fill_basis": "bulk"}
 
 
 def _key(row) -> tuple:
     out = []
     for k in KEY:
-        v = row[k]
-        if k in ("excitation",):
+        v = (row.get(k) or MODEL_DEFAULTS[k]) if k in MODEL_DEFAULTS else row[k]
+        if k in ("excitation", *MODEL_DEFAULTS):
             out.append(str(v))
         elif k in ("load_class", "holes", "seeds"):
             out.append(int(float(v)))
@@ -220,18 +222,24 @@ def final_rows(rows) -> list[dict]:
 def _sweep(out_path, rpms, diameters_mm, fill, restitution, load_class, excitation, holes, seeds,
            settle, duration, specs, progress, log, batch, devices) -> list[dict]:
     done = read_done(out_path)
+    base = next(iter(specs.values())).config if specs else {}
+    model = {k: base.get(k, v) for k, v in MODEL_DEFAULTS.items()}
+    header = _header(out_path)
+    for k, v in model.items():
+        if header is not None and k not in header and v != MODEL_DEFAULTS[k]:
+            raise ValueError(f"out_path: {out_path} has no {k!r} column (its rows are {k} "
+                             f"{MODEL_DEFAULTS[k]!r}); write {k} {v!r} to a new file")
     cases = []
     for d in diameters_mm:
         for r in rpms:
             row = {"rpm": r, "diameter_mm": d, "fill": fill, "restitution": restitution, "load_class": load_class,
                    "excitation": excitation, "holes": holes, "seeds": seeds, "settle_s": settle,
-                   "duration_s": duration}
+                   "duration_s": duration, **model}
             if _key(row) not in done:
                 cases.append(row)
     log = log or (lambda m: print(f"gearpd: {m}", file=sys.stderr))
     if len(done):
         log(f"resuming {out_path}: {len(done)} finished case(s), {len(cases)} to run")
-    header = _header(out_path)
     bar = None
     if progress and cases:
         from tqdm.auto import tqdm

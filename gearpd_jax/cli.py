@@ -52,7 +52,12 @@ _SIM_OPTIONS = [
     ("--dt", "dt", float, "time step, s (default: contact time / 20, capped by 0.3 Rayleigh times)"),
     ("--seed", "seed", int, "seed of the random initial packing (default 0)"),
     ("--precision", "precision", int, "floating-point bits, 64 or 32 (default 64)"),
-    ("--law", "law", str, "contact law: hertz (Hertz–Mindlin) or linear (the paper's Eq. 5) (default hertz)"),
+    ("--law", "law", str, "contact law: hertz (Hertz–Mindlin), linear (the paper's Eq. 5, k from "
+     "Eq. 15, damping from e) or table4 (Eq. 5 with the paper's Table 4 coefficients, 1–9 mm) "
+     "(default hertz)"),
+    ("--fill-basis", "fill_basis", str, "how --fill counts spheres: bulk (bulk bed volume, N = ψ "
+     "φ_bed V/v) or solid (the spheres' own volume, N = ψ V/v, capped at the densest packing) "
+     "(default bulk)"),
     ("--tangential", "tangential", str, "Coulomb cap of the tangential force: trial (spring + "
      "damping at most μ max(F_n, 0)) or liggghts (as LIGGGHTS: spring at most μ|F_n|, damping "
      "only while sticking) (default trial)"),
@@ -95,7 +100,8 @@ def _add_simulate(sub):
                    help="put the hole on the paper's equivalent carrier (Eq. 2) and report the "
                    "damping effect De (Eq. 17)")
     p.add_argument("--config", metavar="FILE.toml", help="read options from a TOML file (same keys, "
-                   "with underscores); command-line options override it")
+                   "with underscores), or a shipped configuration by name (xiao2016-paper: the "
+                   "paper's model, docs/model-form.md); command-line options override it")
     p.add_argument("--out", metavar="DIR", help="write result.json, energy.csv and particle VTK snapshots")
     p.add_argument("--overwrite", action="store_true",
                    help="replace the result.json, energy.csv and particles_*.vtk of an earlier run "

@@ -57,7 +57,9 @@ else:
     result = json.loads((rec / "result.json").read_text())
     iterates = [json.loads(line) for line in (rec / "iterates.jsonl").read_text().splitlines()
                 if line.strip()]
-    label = f"recorded run: 15 × 30 mm hole, {result['seeds']} seeds, {result['settle_s'] * 1e3:g} + " \
+    settle = result["settle_s"]  # s; newer results: {"min", "max"} over the evaluations
+    settle = settle["max"] if isinstance(settle, dict) else settle
+    label = f"recorded run: 15 × 30 mm hole, {result['seeds']} seeds, {settle * 1e3:g} + " \
             f"{result['duration_s'] * 1e3:g} ms"
 
 # %% [markdown]

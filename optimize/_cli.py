@@ -79,6 +79,34 @@ def add_target_arguments(p, what: str) -> None:
                    help="the largest ensemble --target-stderr grows to (default 32)")
 
 
+def add_model_arguments(p: argparse.ArgumentParser) -> None:
+    """``--config``, ``--law`` and ``--fill-basis`` (the model choices of ``gearpd simulate``)."""
+    p.add_argument("--config", metavar="FILE.toml", default=None,
+                   help="model keys from a TOML file as gearpd simulate reads it, or a shipped "
+                   "configuration by name (xiao2016-paper: the paper's model); the design "
+                   "variables and operating point come from this command's options")
+    p.add_argument("--law", default=None, choices=("hertz", "linear", "table4"),
+                   help="contact law: hertz (Hertz–Mindlin), linear (the paper's Eq. 5, damping "
+                   "from e) or table4 (the paper's Table 4 coefficients) (default hertz)")
+    p.add_argument("--fill-basis", default=None, choices=("bulk", "solid"),
+                   help="how --fill counts spheres: bulk (N = ψ φ_bed V/v) or solid (N = ψ V/v, "
+                   "capped at the densest packing) (default bulk)")
+
+
+def model_config(args) -> dict:
+    """The SimulationConfig fields of ``--config`` (its model keys) and of the options
+    ``add_model_arguments`` set (those given, overriding the file)."""
+    from gearpd_jax._config import design_config
+
+    cfg = {}
+    if getattr(args, "config", None):
+        try:
+            cfg = design_config(args.config)
+        except ValueError as e:
+            raise ValueError(f"--config: {e}") from None
+    return cfg | {k: getattr(args, k) for k in ("law", "fill_basis") if getattr(args, k, None) is not None}
+
+
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rpm", type=float, default=600.0, help="gear speed, rev/min (default 600)")
     p.add_argument("--load-class", type=int, default=4,
@@ -137,6 +165,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, default=0.01, help="measurement window, s (default 0.01)")
     p.add_argument("--excitation", default=None, help="gear (default), sine or none")
     p.add_argument("--hole-depth-mm", type=float, default=None, help="hole depth, mm (default 30)")
+    add_model_arguments(p)
     p.add_argument("--grid-mm", default="1:9:1",
                    help="brute-force diameters in mm, start:stop:step (inclusive) or a comma list, "
                         "within 1–9 mm (default 1:9:1)")
@@ -159,7 +188,7 @@ def spec_from_args(args):
 
     if args.seeds < 1:
         raise ValueError(f"--seeds: expected a positive integer, got {args.seeds}")
-    cfg = {}
+    cfg = model_config(args)
     if args.hole_depth_mm is not None:
         cfg["hole_depth_mm"] = args.hole_depth_mm
     if getattr(args, "friction", None) is not None:
@@ -260,7 +289,10 @@ def run(args) -> dict:
         "starts": args.starts,
         "vary": list(vary),
         "rpm": args.rpm, "load_class": args.load_class, "excitation": spec.excitation,
-        "seeds": args.seeds, "holes": args.holes, "settle_s": args.settle, "duration_s": args.duration,
+        "seeds": args.seeds, "holes": args.holes, "settle": args.settle,
+        # the settle each evaluation ran ("auto" resolved per stencil by its pilot), s
+        "settle_s": _settles(res.log), "duration_s": args.duration,
+        "config": getattr(args, "config", None), "model": spec.config,
     }
     if args.friction is not None:
         out["optimum"]["friction"] = res.design.get("friction", args.friction)
@@ -294,6 +326,13 @@ def run(args) -> dict:
         fig = plot_search(out, res.log)
         _write_or_fallback(plot, lambda p: fig.savefig(p, dpi=120))
     return out
+
+
+def _settles(log) -> dict | None:
+    """The settles the search's evaluations ran, s: {"min", "max"} (None without any)."""
+    vals = [r["settle_s"] for r in log if isinstance(r.get("settle_s"), float)
+            and math.isfinite(r["settle_s"])]
+    return {"min": min(vals), "max": max(vals)} if vals else None
 
 
 def _dump_json(path, obj) -> None:

@@ -179,7 +179,8 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
                        "gradient": dict(zip(vary, map(float, est.grad))),
                        "stderr": dict(zip(vary, map(float, est.stderr))),
                        "estimator": estimator, "cost": 0.0 if cached else est.cost,
-                       "transform": transform, "wall_s": time.perf_counter() - t0}
+                       "transform": transform, "wall_s": time.perf_counter() - t0,
+                       "settle_s": float(getattr(est, "settle_s", float("nan")))}
                 stencil = getattr(est, "stencil", ())
                 if stencil:
                     row["stencil"] = dict(zip(vary, stencil))

@@ -88,7 +88,8 @@ def _assert_close(nat, ref, rtol):
                         ("hertz-liggghts", gp.HertzMindlin(coulomb="liggghts")),
                         ("hertz-liggghts-sharp", gp.HertzMindlin(coulomb="liggghts",
                                                                  friction_smoothing=0.0)),
-                        ("linear-liggghts", gp.LinearSpringDashpot(coulomb="liggghts")))],
+                        ("linear-liggghts", gp.LinearSpringDashpot(coulomb="liggghts")),
+                        ("table4", gp.TabulatedSpringDashpot()))],
 ])
 def test_native_equals_reference(law, occupancy):
     model, args = _bed(law=law, occupancy=occupancy)

@@ -92,6 +92,37 @@ def test_sweep_appends_rows_and_resumes_without_recomputing(monkeypatch, tmp_pat
     assert again == [] and len(calls) == 6
 
 
+def test_sweep_rows_carry_the_law_and_fill_basis(monkeypatch, tmp_path):
+    """Rows say which law and basis they ran; a file written before those columns resumes as
+    hertz / bulk and refuses rows of another law; another law in a new file is its own case."""
+    calls = []
+
+    def fake(spec, d, f, e):
+        calls.append((spec.config.get("law", "hertz"), d))
+        return Evaluation((d, f, e), d * 1e-6, 1e-8, d * 1e-5, [0.0], 7.5, 8)
+
+    monkeypatch.setattr(sweep_mod, "evaluate_design", fake)
+    quiet = dict(progress=False, log=lambda m: None, batch=False)
+    out = tmp_path / "s.csv"
+    sweep_mod.sweep(str(out), [600], [4], config={"law": "table4"}, **quiet)
+    sweep_mod.sweep(str(out), [600], [4], **quiet)
+    assert calls == [("table4", 4), ("hertz", 4)]
+    assert [(r["law"], r["fill_basis"]) for r in _rows(out)] == [("table4", "bulk"), ("hertz", "bulk")]
+    sweep_mod.sweep(str(out), [600], [4], config={"law": "table4"}, **quiet)
+    assert len(calls) == 2  # resumed
+    # a file without the columns: its rows are hertz / bulk
+    old = tmp_path / "old.csv"
+    rows = _rows(out)
+    keep = [c for c in sweep_mod.COLUMNS if c not in ("law", "fill_basis")]
+    with open(old, "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=keep, extrasaction="ignore")
+        w.writeheader()
+        w.writerow(rows[1])
+    assert sweep_mod.sweep(str(old), [600], [4], **quiet) == [] and len(calls) == 2
+    with pytest.raises(ValueError, match="^out_path: .* has no 'law' column"):
+        sweep_mod.sweep(str(old), [600], [4], config={"law": "table4"}, **quiet)
+
+
 def test_bad_input_names_the_argument(tmp_path):
     with pytest.raises(ValueError, match="^rpm:"):
         sweep_mod.sweep(str(tmp_path / "x.csv"), [-5], [3], progress=False)

@@ -147,6 +147,14 @@ def test_design_path_auto_settle_is_the_pilots_and_its_window_is_tested():
     # a fixed settle stays as given
     fixed = D.evaluate_design(dataclasses.replace(spec, settle=0.0), *x)
     assert fixed.settle_s == 0.0
+    # the search's estimates carry the settle their stencil ran (optimize reports it)
+    from gearpd_jax._estimators import estimate_gradient
+    from optimize._cli import _settles
+
+    est = estimate_gradient("fd", spec, x, ("diameter",))
+    assert est.settle_s == pytest.approx(t, abs=200 * 1e-6)
+    assert _settles([{"settle_s": est.settle_s}, {"settle_s": 0.5 * t}, {}]) == {
+        "min": 0.5 * t, "max": est.settle_s}
     # from the loose packing the window holds the fall and the first impacts, and twice the
     # settled bed's dissipation
     assert fixed.steady is False

@@ -175,7 +175,7 @@ struct Props {
 
 template <typename T>
 struct Law {
-  int law;      // 0 Hertz-Mindlin, 1 linear spring-dashpot
+  int law;      // 0 Hertz-Mindlin, 1 linear spring-dashpot, 2 Table 4 spring-dashpot
   bool rolling;
   T eps_ov, eps_fr, beta, mu, mu_roll, dt;
   T cut;  // a contact is active (keeps its history, exerts force) for delta > cut
@@ -206,7 +206,7 @@ inline Switches switches(const Law<T>& L) {
 
 // AbstractContactLaw.__call__ for one contact. The law's switches are template parameters so
 // that the lane loop below is free of control flow (the compiler then runs it in SIMD lanes):
-// LAW 0 Hertz-Mindlin / 1 linear, SHARP_OV overlap smoothing off, SHARP_FR Coulomb smoothing
+// LAW 0 Hertz-Mindlin / 1 linear / 2 Table 4, SHARP_OV overlap smoothing off, SHARP_FR Coulomb smoothing
 // off, ROLL rolling resistance on (mu_roll != 0: with mu_roll = 0 the reference's torque is 0).
 // DYN: the switches are read from L at run time instead (one instantiation, for the dual
 // numbers' scalar loops, where branches cost little beside the arithmetic).
@@ -236,13 +236,23 @@ __attribute__((always_inline)) inline Out<T> contact_k(const Law<T>& L, const Pr
     gamma_n = T(-2 * kSqrt56) * L.beta * (sm > 0 ? sqrt(sm) : T(0));
     gamma_t = T(-2 * kSqrt56) * L.beta * (km > 0 ? sqrt(km) : T(0));
     u_n = T(8.0 / 15.0) * p.e_star * sqrt_rd * d * d;
-  } else {
+  } else if (law == 1) {
     T k = T(4.0 / 3.0) * p.e_star * sqrt(p.r_eff);
     T zeta = -L.beta;
     k_t = p.kt_ratio * k;
     T on = d > 0 ? T(1) : T(0);
     gamma_n = T(2) * zeta * sqrt(p.m_eff * k) * on;
     gamma_t = T(2) * zeta * sqrt(p.m_eff * k_t) * on;
+    f_el = k * d;
+    u_n = T(0.5) * k * d * d;
+  } else {
+    // Table 4 (TabulatedSpringDashpot): e_star carries k_n (N/m), g_star c_n (N s/m),
+    // kt_ratio k_s/k_n; c_s = c_n / (k_s/k_n)
+    T k = p.e_star;
+    k_t = p.kt_ratio * k;
+    T on = d > 0 ? T(1) : T(0);
+    gamma_n = p.g_star * on;
+    gamma_t = p.g_star / p.kt_ratio * on;
     f_el = k * d;
     u_n = T(0.5) * k * d * d;
   }
@@ -332,8 +342,10 @@ inline void with_law(const Law<T>& L, Fn&& f) {
   else f.template operator()<LAW, false, false, false>();
   if (sw.law == 0) {
     GEARPD_LAW(0)
-  } else {
+  } else if (sw.law == 1) {
     GEARPD_LAW(1)
+  } else {
+    GEARPD_LAW(2)
   }
 #undef GEARPD_LAW
 }

@@ -1,0 +1,217 @@
+"""The model-form study: which modelling choices move the best particle diameter.
+
+Each *level* changes one model choice of a base configuration (main effects), and one level is
+the paper's complete combination. Every level is stated here before anything runs; none is
+fitted to the paper's answer. For each level: the dissipation per mesh cycle against the
+diameter, mean ± s.e. over the seeds, the best diameter and the diameters tied with it within two
+combined s.e.
+
+The base is the library's default model (Hertz–Mindlin, μ 0.3, μ_r 0, e 0.7, the full rotating
+frame, the bulk filling-rate basis, E 206 GPa, ν 0.28, the ``trial`` Coulomb cap, the paper's
+15 × 30 mm hole, ψ 0.6) under the ``xiao2016`` gear preset: the excitation calibrated to the
+paper's Adams runs, under which the bed reaches a steady state (docs/results.md §0a). The
+library's own ``physical`` preset is a level (its beds have no steady state within 0.5 s).
+
+Cases run through :func:`gearpd_jax.run_cases` into one JSON-lines rows file per level
+(``OUT/rows_<level>.jsonl``), so an interrupted study resumes where it stopped and two processes
+can run different levels at once. ``--summary`` (no simulation) reads every rows file and writes
+the summary JSON: one row per case (the factor levels, ``rpm``, ``load_class``,
+``diameter_mm``, ``n_particles``, ``seed``, ``dissipated_per_cycle_J``, ``steady``,
+``energy_balance_rel_error``, ``fill_capped``) and per (level, speed, load class) a summary row
+with the per-diameter means and s.e., ``best_diameter_mm`` and ``tied_diameters_mm``.
+
+    python benchmarks/model_form.py --levels base,law=table4 --diameters-mm 3:7:1 --seeds 4
+    python benchmarks/model_form.py --summary --out benchmarks/results/model_form_2026-12-17
+"""
+
+from __future__ import annotations
+
+import argparse
+import glob
+import json
+import math
+import os
+import sys
+import time
+
+BASE = {"gear_preset": "xiao2016"}
+
+#: G = 77 GPa (the paper's shear modulus) with E = 206 GPa: ν = E / (2G) − 1.
+NU_G77 = 206.0 / (2 * 77.0) - 1.0
+
+#: The paper's rolling friction is not given; its complete combination uses the middle of the
+#: levels below (stated before the run).
+PAPER_ROLLING = 0.01
+
+#: level name -> (factor, overrides of the base)
+LEVELS = {
+    "base": ("base", {}),
+    "law=linear": ("law", {"law": "linear"}),
+    "law=table4": ("law", {"law": "table4"}),
+    "rolling=0.005": ("rolling_friction", {"rolling_friction": 0.005}),
+    "rolling=0.01": ("rolling_friction", {"rolling_friction": 0.01}),
+    "rolling=0.02": ("rolling_friction", {"rolling_friction": 0.02}),
+    "rolling=0.05": ("rolling_friction", {"rolling_friction": 0.05}),
+    "preset=physical": ("preset", {"gear_preset": "physical"}),
+    "carrier=on": ("carrier", {"carrier": True}),
+    "frame=paper": ("frame", {"frame": "paper"}),
+    "fill_basis=solid": ("fill_basis", {"fill_basis": "solid"}),
+    "material=G77": ("material", {"poisson": NU_G77}),
+    "tangential=liggghts": ("tangential", {"tangential": "liggghts"}),
+    "paper": ("paper", {"law": "table4", "rolling_friction": PAPER_ROLLING, "carrier": True,
+                        "frame": "paper", "fill_basis": "solid", "poisson": NU_G77}),
+}
+#: The shaker levels: the gear's mean speed with a tangential sine at the mesh frequency.
+SHAKER = (100.0, 200.0, 500.0, 1000.0, 2000.0)
+for _a in SHAKER:
+    LEVELS[f"sine={_a:g}"] = ("excitation", {"excitation": "sine", "sine_accel": _a})
+
+FACTOR_FIELDS = ("law", "rolling_friction", "gear_preset", "carrier", "frame", "fill_basis",
+                 "excitation", "sine_accel", "poisson", "tangential")
+
+
+def parse_values(text, name):
+    if ":" in text:
+        a, b, s = (float(v) for v in text.split(":"))
+        n = int(round((b - a) / s)) + 1
+        return [round(a + i * s, 9) for i in range(n)]
+    try:
+        return [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise SystemExit(f"model_form: error: {name}: expected a,b,c or start:stop:step, got {text!r}")
+
+
+def configs_for(level, diameters, rpm, load_class, seeds):
+    import gearpd_jax as gp
+
+    _, over = LEVELS[level]
+    out = []
+    for d in diameters:
+        for s in range(seeds):
+            kw = {**BASE, **over, "diameter_mm": d, "rpm": rpm, "load_class": load_class, "seed": s}
+            if kw.get("excitation") == "sine":
+                kw["sine_freq"] = 24 * rpm / 60.0  # the mesh frequency
+            out.append(gp.SimulationConfig(**kw))
+    return out
+
+
+def run(a):
+    import gearpd_jax as gp
+
+    levels = [v.strip() for v in a.levels.split(",") if v.strip()]
+    for lv in levels:
+        if lv not in LEVELS:
+            raise SystemExit(f"model_form: error: --levels: unknown level {lv!r}; "
+                             f"expected some of {', '.join(LEVELS)}")
+    ds = parse_values(a.diameters_mm, "--diameters-mm")
+    os.makedirs(a.out, exist_ok=True)
+    for lv in levels:
+        for rpm in parse_values(a.rpm, "--rpm"):
+            cfgs = configs_for(lv, ds, rpm, a.load_class, a.seeds)
+            t0 = time.perf_counter()
+            print(f"model_form: {lv} at {rpm:g} rpm: {len(cfgs)} cases", file=sys.stderr, flush=True)
+            gp.run_cases(cfgs, out=os.path.join(a.out, f"rows_{lv}.jsonl"), tags=[lv] * len(cfgs),
+                         progress=not a.no_progress, target_stderr=a.target_stderr,
+                         max_seeds=a.max_seeds)
+            print(f"model_form: {lv} at {rpm:g} rpm done in {time.perf_counter() - t0:.0f} s",
+                  file=sys.stderr, flush=True)
+
+
+def best_and_tied(stats):
+    """stats: {d: (mean, se)} -> (best d, sorted tied ds incl. best). A diameter is tied when its
+    mean is within two combined s.e. of the best's (one seed: s.e. unknown, counted as tied)."""
+    best = max(stats, key=lambda d: stats[d][0])
+    bm, bs = stats[best]
+    tied = sorted(d for d, (m, s) in stats.items()
+                  if d == best or not (bm - m > 2 * math.hypot(bs, s)))
+    return best, tied
+
+
+def summarize(out_dir):
+    import numpy as np
+
+    import gearpd_jax as gp
+
+    files = sorted(glob.glob(os.path.join(out_dir, "rows_*.jsonl")))
+    rows = gp.read_cases(files) if files else []
+    case_rows, groups = [], {}
+    for r in rows:
+        c = r["config"]
+        lv = r.get("tag")
+        if lv not in LEVELS:
+            continue
+        case_rows.append({
+            "level": lv, "factor": LEVELS[lv][0], **{k: c.get(k) for k in FACTOR_FIELDS},
+            "rpm": r["rpm"], "load_class": r["load_class"], "diameter_mm": r["diameter_mm"],
+            "n_particles": r["n_particles"], "n_particles_requested": r.get("n_particles_requested"),
+            "fill_capped": r.get("fill_capped", False), "seed": c.get("seed"),
+            "dissipated_per_cycle_J": r["dissipated_per_cycle_J"], "steady": r.get("steady"),
+            "settle_s": r.get("settle_s"), "energy_balance_rel_error": r["energy_balance_rel_error"],
+            "wall_time_s": r["wall_time_s"]})
+        groups.setdefault((lv, r["rpm"], r["load_class"]), {}).setdefault(
+            r["diameter_mm"], []).append(case_rows[-1])
+    summary = []
+    for (lv, rpm, lc), by_d in sorted(groups.items(), key=lambda kv: (list(LEVELS).index(kv[0][0]),
+                                                                       kv[0][1], kv[0][2])):
+        stats, per_d = {}, []
+        for d in sorted(by_d):
+            x = np.array([q["dissipated_per_cycle_J"] for q in by_d[d]])
+            se = float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else math.nan
+            stats[d] = (float(x.mean()), se)
+            per_d.append({"diameter_mm": d, "n_particles": sorted({q["n_particles"] for q in by_d[d]}),
+                          "seeds": int(x.size), "dissipated_per_cycle_J": float(x.mean()),
+                          "stderr_per_cycle_J": se,
+                          "steady_windows": sum(1 for q in by_d[d] if q["steady"]),
+                          "fill_capped": any(q["fill_capped"] for q in by_d[d]),
+                          "max_energy_balance_rel_error": max(q["energy_balance_rel_error"]
+                                                              for q in by_d[d]),
+                          "wall_time_s_mean": float(np.mean([q["wall_time_s"] for q in by_d[d]]))})
+        best, tied = best_and_tied(stats)
+        summary.append({"level": lv, "factor": LEVELS[lv][0], "overrides": LEVELS[lv][1],
+                        "rpm": rpm, "load_class": lc, "per_diameter": per_d,
+                        "best_diameter_mm": best, "tied_diameters_mm": tied})
+    return {"base": BASE, "levels": {k: {"factor": f, "overrides": o} for k, (f, o) in LEVELS.items()},
+            "cases": case_rows, "summary": summary}
+
+
+def print_tables(res):
+    for s in res["summary"]:
+        print(f"\n{s['level']} ({s['rpm']:g} rpm, load class {s['load_class']}): best "
+              f"{s['best_diameter_mm']:g} mm, tied {', '.join(f'{d:g}' for d in s['tied_diameters_mm'])}")
+        for p in s["per_diameter"]:
+            print(f"  {p['diameter_mm']:g} mm  N {p['n_particles']}  {p['dissipated_per_cycle_J']:.4g} ± "
+                  f"{p['stderr_per_cycle_J']:.2g} J/cycle  seeds {p['seeds']}  steady "
+                  f"{p['steady_windows']}/{p['seeds']}  wall {p['wall_time_s_mean']:.0f} s"
+                  f"{'  CAPPED' if p['fill_capped'] else ''}")
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--levels", default="base", help=f"comma-separated levels: {', '.join(LEVELS)}")
+    p.add_argument("--diameters-mm", default="3:7:1")
+    p.add_argument("--rpm", default="600", help="speeds, a,b,c (default 600)")
+    p.add_argument("--load-class", type=int, default=4)
+    p.add_argument("--seeds", type=int, default=4)
+    p.add_argument("--target-stderr", type=float, default=None)
+    p.add_argument("--max-seeds", type=int, default=32)
+    p.add_argument("--out", default="benchmarks/results/model_form_2026-12-17",
+                   help="directory of the rows files")
+    p.add_argument("--summary", action="store_true",
+                   help="no simulation: read the rows files, print the tables, write --json")
+    p.add_argument("--json", default=None, help="summary file (default: OUT.json)")
+    p.add_argument("--no-progress", action="store_true")
+    a = p.parse_args(argv)
+    if a.summary:
+        res = summarize(a.out)
+        print_tables(res)
+        path = a.json or a.out.rstrip("/") + ".json"
+        with open(path, "w") as fh:
+            json.dump(res, fh, indent=1)
+            fh.write("\n")
+        print(f"model_form: wrote {path}", file=sys.stderr)
+        return
+    run(a)
+
+
+if __name__ == "__main__":
+    main()
