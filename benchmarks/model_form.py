@@ -61,13 +61,22 @@ LEVELS = {
     "paper": ("paper", {"law": "table4", "rolling_friction": PAPER_ROLLING, "carrier": True,
                         "frame": "paper", "fill_basis": "solid", "poisson": NU_G77}),
 }
+#: The paper's combination with one choice set back to the base's: which of its choices makes
+#: its bed amplify the carrier's acceleration (De < 0).
+for _k, _v in (("frame", "full"), ("law", "hertz"), ("fill_basis", "bulk")):
+    LEVELS[f"paper_{_k}={_v}"] = ("paper", {**LEVELS["paper"][1], _k: _v})
 #: The shaker levels: the gear's mean speed with a tangential sine at the mesh frequency.
 SHAKER = (100.0, 200.0, 500.0, 1000.0, 2000.0)
 for _a in SHAKER:
     LEVELS[f"sine={_a:g}"] = ("excitation", {"excitation": "sine", "sine_accel": _a})
+#: A shaker with the xiao2016 preset's hole acceleration at 600 rpm, load class 4: its rms as a
+#: sine's amplitude (√2 × 445 m/s²) at its dominant frequency (3 840 Hz, the 16th mesh harmonic;
+#: :func:`hole_acceleration`): does a sine of the gear's level and frequency stand in for it?
+LEVELS["sine=629@3840Hz"] = ("excitation", {"excitation": "sine", "sine_accel": 629.0,
+                                            "sine_freq": 3840.0})
 
 FACTOR_FIELDS = ("law", "rolling_friction", "gear_preset", "carrier", "frame", "fill_basis",
-                 "excitation", "sine_accel", "poisson", "tangential")
+                 "excitation", "sine_accel", "sine_freq", "poisson", "tangential")
 
 
 def parse_values(text, name):
@@ -90,7 +99,7 @@ def configs_for(level, diameters, rpm, load_class, seeds):
         for s in range(seeds):
             kw = {**BASE, **over, "diameter_mm": d, "rpm": rpm, "load_class": load_class, "seed": s}
             if kw.get("excitation") == "sine":
-                kw["sine_freq"] = 24 * rpm / 60.0  # the mesh frequency
+                kw.setdefault("sine_freq", 24 * rpm / 60.0)  # the mesh frequency by default
             out.append(gp.SimulationConfig(**kw))
     return out
 
@@ -170,8 +179,40 @@ def summarize(out_dir):
         summary.append({"level": lv, "factor": LEVELS[lv][0], "overrides": LEVELS[lv][1],
                         "rpm": rpm, "load_class": lc, "per_diameter": per_d,
                         "best_diameter_mm": best, "tied_diameters_mm": tied})
+    presets = [hole_acceleration(p, r, 4) for p in ("xiao2016", "physical") for r in (600.0, 1200.0)]
     return {"base": BASE, "levels": {k: {"factor": f, "overrides": o} for k, (f, o) in LEVELS.items()},
-            "cases": case_rows, "summary": summary}
+            "hole_acceleration": presets, "cases": case_rows, "summary": summary}
+
+
+def hole_acceleration(preset, rpm, load_class, hole_radius_mm=30.0, t0=0.1, t1=0.3):
+    """The gear preset's tangential acceleration of the hole centre, R_h α(t), over [t0, t1] s
+    (after the start-up): rms, the amplitude of its mesh harmonic and its peak (m/s²), and Γ of
+    a sine with the same rms, √2 rms / (ω² R_h)."""
+    import numpy as np
+
+    import gearpd_jax as gp
+    from gearpd_jax._simulate import make_excitation
+
+    cfg = gp.SimulationConfig(gear_preset=preset, rpm=rpm, load_class=load_class)
+    exc = make_excitation(cfg, t1 + 0.01)
+    import jax
+
+    t = np.arange(t0, t1, 1e-5)
+    alpha = np.asarray(jax.vmap(lambda ti: exc.kinematics(ti).alpha)(t))
+    a = hole_radius_mm * 1e-3 * alpha
+    a = a - a.mean()
+    f_mesh = 24 * rpm / 60.0
+    harmonic = 2 * abs(np.mean(a * np.exp(-2j * np.pi * f_mesh * t)))
+    spec = np.abs(np.fft.rfft(a))
+    freqs = np.fft.rfftfreq(a.size, 1e-5)
+    dominant = float(freqs[1 + np.argmax(spec[1:])])
+    omega = rpm * 2 * np.pi / 60
+    rms = float(np.sqrt(np.mean(a * a)))
+    return {"preset": preset, "rpm": rpm, "load_class": load_class, "rms_m_s2": rms,
+            "mesh_harmonic_m_s2": float(harmonic), "peak_m_s2": float(np.max(np.abs(a))),
+            "dominant_hz": dominant, "mesh_hz": f_mesh,
+            "gamma_rms_equivalent": math.sqrt(2) * rms / (omega**2 * hole_radius_mm * 1e-3),
+            "centrifugal_m_s2": omega**2 * hole_radius_mm * 1e-3}
 
 
 def print_tables(res):
@@ -183,6 +224,41 @@ def print_tables(res):
                   f"{p['stderr_per_cycle_J']:.2g} J/cycle  seeds {p['seeds']}  steady "
                   f"{p['steady_windows']}/{p['seeds']}  wall {p['wall_time_s_mean']:.0f} s"
                   f"{'  CAPPED' if p['fill_capped'] else ''}")
+
+
+def _fmt(m, e):
+    if not math.isfinite(e):
+        return f"{m * 1e6:.3g} (1 seed)"
+    return f"{m * 1e6:.3g} ± {e * 1e6:.2g}"
+
+
+def markdown(res) -> str:
+    """The study as Markdown: one overview table (µJ per mesh cycle per level and diameter, the
+    best and the tied diameters), then per level the seeds, steady windows and wall time."""
+    ds = sorted({p["diameter_mm"] for s in res["summary"] for p in s["per_diameter"]})
+    lines = ["| level | rpm | " + " | ".join(f"{d:g} mm" for d in ds) + " | best | tied |",
+             "|---|---|" + "---|" * len(ds) + "---|---|"]
+    for s in res["summary"]:
+        by = {p["diameter_mm"]: p for p in s["per_diameter"]}
+        cells = []
+        for d in ds:
+            p = by.get(d)
+            if p is None:
+                cells.append("—")
+                continue
+            txt = _fmt(p["dissipated_per_cycle_J"], p["stderr_per_cycle_J"])
+            cells.append(f"**{txt}**" if d == s["best_diameter_mm"] else txt)
+        lines.append(f"| {s['level']} | {s['rpm']:g} | " + " | ".join(cells) + f" | "
+                     f"{s['best_diameter_mm']:g} | {', '.join(f'{d:g}' for d in s['tied_diameters_mm'])} |")
+    lines += ["", "| level | rpm | d (mm) | N | seeds | steady windows | capped | max balance error |"
+              " wall per case (s) |", "|---|---|---|---|---|---|---|---|---|"]
+    for s in res["summary"]:
+        for p in s["per_diameter"]:
+            lines.append(f"| {s['level']} | {s['rpm']:g} | {p['diameter_mm']:g} | "
+                         f"{', '.join(str(n) for n in p['n_particles'])} | {p['seeds']} | "
+                         f"{p['steady_windows']}/{p['seeds']} | {'yes' if p['fill_capped'] else 'no'} | "
+                         f"{p['max_energy_balance_rel_error']:.1e} | {p['wall_time_s_mean']:.0f} |")
+    return "\n".join(lines)
 
 
 def main(argv=None):
@@ -199,6 +275,7 @@ def main(argv=None):
     p.add_argument("--summary", action="store_true",
                    help="no simulation: read the rows files, print the tables, write --json")
     p.add_argument("--json", default=None, help="summary file (default: OUT.json)")
+    p.add_argument("--markdown", default=None, help="with --summary: write the tables as Markdown")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     if a.summary:
@@ -209,6 +286,10 @@ def main(argv=None):
             json.dump(res, fh, indent=1)
             fh.write("\n")
         print(f"model_form: wrote {path}", file=sys.stderr)
+        if a.markdown:
+            with open(a.markdown, "w") as fh:
+                fh.write(markdown(res) + "\n")
+            print(f"model_form: wrote {a.markdown}", file=sys.stderr)
         return
     run(a)
 

@@ -240,4 +240,30 @@ print("base ensemble (J): " + ", ".join(f"{d:g} mm {m:.2e} ± {e:.1e}"
 # every seed where its packing could be placed (seed 3 cannot pack ten 5 mm spheres)
 assert np.all(stats["n"] >= min(2, len(SEEDS))) and np.all(stats["n"] <= len(SEEDS))
 assert np.all(np.isfinite(stats["mean"]))
+
+# %% [markdown]
+# ## The paper's model beside the default (the model-form study)
+# Drawn from the recorded rows of `benchmarks/model_form.py` (docs/model-form.md), not simulated
+# here: the paper's 15 × 30 mm hole, ψ 0.6, 600 rpm, load class 4, the `xiao2016` excitation,
+# settled until stationary, one revolution measured, 4 seeds (more where the beds are bistable).
+# `base` is the library's default model; `paper` the paper's stated choices
+# (`--config xiao2016-paper`: Table 4's coefficients, Eq. 1's frame, the equivalent carrier, the
+# solid filling-rate basis, μ_r 0.01, G 77 GPa); `law=table4` changes the law alone.
+
+# %%
+import pathlib  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent if "__file__" in globals() else pathlib.Path.cwd().parent
+MF = pathlib.Path(os.environ.get("GEARPD_MODEL_FORM_IN",
+                                 ROOT / "benchmarks" / "results" / "model_form_2026-12-17"))
+mf_rows = [r for r in gp.read_cases(sorted(MF.glob("rows_*.jsonl")))
+           if r["tag"] in ("base", "law=table4", "paper") and r["rpm"] == 600]
+fig = gp.plot_dissipation_sweep(mf_rows, x="diameter_mm", by="tag", quantity="per_cycle",
+                                title="the paper's model beside the default (600 rpm, class 4)")
+fig.savefig(os.path.join(OUT, "04_paper_model_vs_default.png"), dpi=110)
+for tag, st in gp.aggregate(mf_rows, "diameter_mm", "dissipated_per_cycle_J", "tag").items():
+    best = st["x"][int(np.argmax(st["mean"]))]
+    print(f"{tag}: best {best:g} mm; " + ", ".join(
+        f"{d:g} mm {m:.3g} ± {e:.1g}" for d, m, e in zip(st["x"], st["mean"], st["stderr"])))
+    assert np.all(np.isfinite(st["mean"])) and np.all(st["n"] >= 4)
 print(f"notebook: {time.process_time() - CPU0:.1f} s CPU, {time.perf_counter() - WALL0:.1f} s wall")

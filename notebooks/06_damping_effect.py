@@ -155,4 +155,28 @@ best = by_d["x"][int(np.argmax(by_d["mean"]))]
 print("600 rpm: " + ", ".join(f"{d:g} mm De = {100 * m:+.1f} %" for d, m in zip(by_d["x"], by_d["mean"]))
       + f"; largest at {best:g} mm (experiment {_paper.EXPERIMENT_BEST_DIAMETER_MM:g} mm, "
       f"paper's simulation {_paper.SIMULATION_BEST_DIAMETER_MM:g} mm)")
+
+# %% [markdown]
+# ## The paper's model beside the default (the model-form study)
+# De from the recorded rows of `benchmarks/model_form.py` (docs/model-form.md), not simulated
+# here: the paper's 15 × 30 mm hole, ψ 0.6, load class 4, the `xiao2016` excitation, settled
+# until stationary, one revolution measured, 4 seeds. `carrier=on`: the default model with the
+# hole on the equivalent carrier; `paper`: the paper's stated choices
+# (`--config xiao2016-paper`), which include the carrier.
+
+# %%
+import pathlib  # noqa: E402
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent if "__file__" in globals() else pathlib.Path.cwd().parent
+MF = pathlib.Path(os.environ.get("GEARPD_MODEL_FORM_IN",
+                                 ROOT / "benchmarks" / "results" / "model_form_2026-12-17"))
+mf_rows = [r for r in gp.read_cases(sorted(MF.glob("rows_*.jsonl")))
+           if r["tag"] in ("carrier=on", "paper")]
+for (tag, rpm), st in sorted(gp.aggregate(mf_rows, "diameter_mm", "carrier.De", ("tag", "rpm")).items()):
+    ref = _paper.EXPERIMENT_DE.get(int(rpm))
+    print(f"{tag}, {rpm:g} rpm: " + ", ".join(
+        f"{d:g} mm De {100 * m:+.1f} ± {100 * e:.1f} %" for d, m, e in zip(st["x"], st["mean"], st["stderr"]))
+        + (f" (experiment {'>' if int(rpm) in _paper.EXPERIMENT_DE_LOWER_BOUND else '≈'}"
+           f"{100 * ref:.0f} %)" if ref else ""))
+    assert np.all(np.isfinite(st["mean"]))
 print(f"notebook: {time.process_time() - CPU0:.1f} s CPU, {time.perf_counter() - WALL0:.1f} s wall")
