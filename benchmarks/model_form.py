@@ -261,6 +261,48 @@ def markdown(res) -> str:
     return "\n".join(lines)
 
 
+#: The figure's panels: a title and the levels drawn in it.
+PANELS = (
+    ("contact law", ("base", "law=linear", "law=table4")),
+    ("rolling friction", ("base", "rolling=0.005", "rolling=0.01", "rolling=0.02", "rolling=0.05")),
+    ("excitation, frame, carrier", ("base", "preset=physical", "carrier=on", "frame=paper")),
+    ("filling basis, material, cap", ("base", "fill_basis=solid", "material=G77",
+                                      "tangential=liggghts")),
+    ("the paper's combination", ("base", "paper", "paper_frame=full", "paper_law=hertz")),
+    ("shaker at the mesh frequency", ("sine=100", "sine=200", "sine=500", "sine=1000", "sine=2000",
+                                      "sine=629@3840Hz")),
+)
+
+
+def plot(res, path, rpm=600.0):
+    """Dissipation per mesh cycle against the diameter, one panel per factor (log scale)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    by = {s["level"]: s for s in res["summary"] if s["rpm"] == rpm}
+    fig, axes = plt.subplots(2, 3, figsize=(13, 7.5), constrained_layout=True)
+    for ax, (title, levels) in zip(axes.flat, PANELS):
+        for lv in levels:
+            if lv not in by:
+                continue
+            pts = by[lv]["per_diameter"]
+            d = [p["diameter_mm"] for p in pts]
+            m = [p["dissipated_per_cycle_J"] for p in pts]
+            e = [p["stderr_per_cycle_J"] if math.isfinite(p["stderr_per_cycle_J"]) else 0 for p in pts]
+            ax.errorbar(d, m, yerr=e, marker="o", ms=4, capsize=2, label=lv)
+        ax.axvspan(4, 5, color="0.9", zorder=0)
+        ax.set_yscale("log")
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel("diameter (mm)")
+        ax.set_ylabel("J per mesh cycle")
+        ax.legend(fontsize=7)
+    fig.suptitle(f"model form at steady state: {rpm:g} rpm, load class 4, 15 × 30 mm hole, ψ 0.6 "
+                 "(grey: the paper's 4–5 mm)", fontsize=11)
+    fig.savefig(path, dpi=110)
+
+
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--levels", default="base", help=f"comma-separated levels: {', '.join(LEVELS)}")
@@ -276,6 +318,7 @@ def main(argv=None):
                    help="no simulation: read the rows files, print the tables, write --json")
     p.add_argument("--json", default=None, help="summary file (default: OUT.json)")
     p.add_argument("--markdown", default=None, help="with --summary: write the tables as Markdown")
+    p.add_argument("--plot", default=None, help="with --summary: the figure (PNG), one panel per factor")
     p.add_argument("--no-progress", action="store_true")
     a = p.parse_args(argv)
     if a.summary:
@@ -286,6 +329,9 @@ def main(argv=None):
             json.dump(res, fh, indent=1)
             fh.write("\n")
         print(f"model_form: wrote {path}", file=sys.stderr)
+        if a.plot:
+            plot(res, a.plot)
+            print(f"model_form: wrote {a.plot}", file=sys.stderr)
         if a.markdown:
             with open(a.markdown, "w") as fh:
                 fh.write(markdown(res) + "\n")

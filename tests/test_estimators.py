@@ -2,6 +2,8 @@
 differences), vmap of the gradient = gradient of vmap, and the long-horizon windowed estimator
 against ensemble finite differences with common random packings on a tiny case."""
 
+import types
+
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -102,7 +104,8 @@ def _fake_stencil(monkeypatch, fn, seeds=(0.0, 1.0, 2.0)):
 
     def stencil(spec, designs, n_slots=None):
         calls.append(list(designs))
-        return None, np.asarray([[fn(d) + 1e-3 * s for s in seeds] for d in designs])
+        prep = types.SimpleNamespace(settle_s=0.05)  # what the estimate reports as its settle
+        return prep, np.asarray([[fn(d) + 1e-3 * s for s in seeds] for d in designs])
 
     monkeypatch.setattr(E, "_stencil_eval", stencil)
     monkeypatch.setattr(E, "per_cycle", lambda prep, t: t)
