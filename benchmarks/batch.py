@@ -1,5 +1,5 @@
 """Batched evaluation over speeds vs the speeds one by one, and the cost and memory of one
-gradient (issue 4). Not a test: prints JSON rows and writes benchmarks/results/batch.json.
+gradient. Not a test: prints JSON rows and writes benchmarks/results/batch.json.
 
 Parts:
 
@@ -26,7 +26,6 @@ Parts:
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import platform
@@ -38,9 +37,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-import gearpd_jax._batch as B
-from gearpd_jax import _design as D
-from optimize._cli import parse_range
+import gearpd_jax.design.batch as B
+from gearpd_jax import setup_jax  # noqa: E402
+from gearpd_jax.cli.options import parse_range
+from gearpd_jax.design import objective as D
+from gearpd_jax.rollout import resolve_backend
+
+setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
 
 
 def _spec(a):
@@ -168,7 +171,7 @@ def main(argv=None):
         p0 = sb.preps[0]._replace(model=jax.tree.map(lambda leaf: leaf[-1], sb.models))  # fastest speed
         pos0, ang0 = prep.pos[0], prep.angles[0]
 
-        p_nat = p0._replace(model=dataclasses.replace(p0.model, tangent="native"))
+        p_nat = p0._replace(backend=resolve_backend(p0.model, tangent="native"))
 
         def value(e, ck=False, prep=p0):
             return D.member_dissipation(D.neutral(prep), xj.at[2].set(e), pos0, ang0, ck).dissipated

@@ -1,5 +1,5 @@
-"""Bias and variance of the long-horizon gradient estimators as ensemble size and window change
-(issue 4). Not a test: prints a table and writes benchmarks/results/gradient_ensembles.json.
+"""Bias and variance of the long-horizon gradient estimators as ensemble size and window change.
+Not a test: prints a table and writes benchmarks/results/gradient_ensembles.json.
 
 One pool of M packings (seeds 0…M−1) is run once per estimator setting; every estimator used here
 is a mean over members (``GradientEstimate.samples``, one row per seed), so the estimate of an
@@ -35,8 +35,11 @@ import time
 
 import numpy as np
 
-from gearpd_jax import _design as D
-from gearpd_jax import _estimators as E
+from gearpd_jax import setup_jax  # noqa: E402
+from gearpd_jax.design import estimators as E
+from gearpd_jax.design import objective as D
+
+setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
 
 
 def _ints(s):

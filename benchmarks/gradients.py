@@ -1,5 +1,5 @@
 """Bias and variance of the gradient estimators against central finite differences of the
-ensemble-mean objective (issue 4). Not a test: writes benchmarks/results/gradients.json.
+ensemble-mean objective. Not a test: writes benchmarks/results/gradients.json.
 
 Reference: central differences of the ensemble mean with common random packings at the largest
 step (the one whose standard error is smallest relative to the signal), for each variable. Each
@@ -20,8 +20,11 @@ import os
 import platform
 import time
 
-from gearpd_jax import _design as D
-from gearpd_jax import _estimators as E
+from gearpd_jax import setup_jax  # noqa: E402
+from gearpd_jax.design import estimators as E
+from gearpd_jax.design import objective as D
+
+setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
 
 
 def main(argv=None):

@@ -34,6 +34,10 @@ import os
 import sys
 import time
 
+from gearpd_jax import setup_jax  # noqa: E402
+
+setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
+
 BASE = {"gear_preset": "xiao2016"}
 
 #: G = 77 GPa (the paper's shear modulus) with E = 206 GPa: ν = E / (2G) − 1.
@@ -87,7 +91,8 @@ def parse_values(text, name):
     try:
         return [float(v) for v in text.split(",") if v.strip()]
     except ValueError:
-        raise SystemExit(f"model_form: error: {name}: expected a,b,c or start:stop:step, got {text!r}")
+        raise SystemExit(f"model_form: error: {name}: expected a,b,c or start:stop:step, "
+                         f"got {text!r}") from None
 
 
 def configs_for(level, diameters, rpm, load_class, seeds):
@@ -191,7 +196,7 @@ def hole_acceleration(preset, rpm, load_class, hole_radius_mm=30.0, t0=0.1, t1=0
     import numpy as np
 
     import gearpd_jax as gp
-    from gearpd_jax._simulate import make_excitation
+    from gearpd_jax.simulation import make_excitation
 
     cfg = gp.SimulationConfig(gear_preset=preset, rpm=rpm, load_class=load_class)
     exc = make_excitation(cfg, t1 + 0.01)

@@ -32,6 +32,10 @@ import subprocess
 import sys
 import tempfile
 
+from gearpd_jax import setup_jax  # noqa: E402
+
+setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, os.path.dirname(HERE))
 
@@ -41,8 +45,8 @@ jax.config.update("jax_enable_x64", True)
 import jax.numpy as jnp  # noqa: E402
 
 import gearpd_jax as gp  # noqa: E402
-from gearpd_jax._integrate import rebuild_pairs, step  # noqa: E402
-from gearpd_jax._materials import effective_youngs  # noqa: E402
+from gearpd_jax.dem.integrate import rebuild_pairs, step  # noqa: E402
+from gearpd_jax.dem.materials import effective_youngs  # noqa: E402
 
 D = 5e-3
 R = D / 2
@@ -63,7 +67,7 @@ DEFAULT_OUT = os.path.join(HERE, "results", "oblique_2026-12-17.json")
 def contact_time(vn: float) -> float:
     """Hertz contact time of the elastic impact at normal speed vn (the sphere on a rigid-law wall)."""
     e_star = float(effective_youngs(gp.Material(E, NU, RHO), gp.Material(E, NU, RHO)))
-    return float(gp.hertz_contact_time(R, M, e_star, vn))
+    return float(gp.dem.hertz_contact_time(R, M, e_star, vn))
 
 
 def _dt(theta: float) -> float:
@@ -82,7 +86,7 @@ def _model(coulomb: str, eps: float, dt: float):
         cavity=gp.Cavity(hole_r, depth, 0.03), gravity=jnp.asarray(0.0),
         excitation=gp.ConstantSpeed(0.0), carrier=None, dt=jnp.asarray(dt), law=law, frame="full",
         skin=skin, rebuild_every=N_STEPS, r_max=R,
-        box=(2 * hole_r + 2 * cutoff, 2 * hole_r + 2 * cutoff, depth + 2 * cutoff), kernel="jax",
+        box=(2 * hole_r + 2 * cutoff, 2 * hole_r + 2 * cutoff, depth + 2 * cutoff),
     )
 
 

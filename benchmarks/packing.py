@@ -3,7 +3,7 @@
     python benchmarks/packing.py [--seeds 8] [--out FILE]
 
 Prints, for 5–9 mm spheres in the 15 × 30 mm hole and 5 mm in the 15 × 10 mm hole, the lattice
-count, the densest count :func:`gearpd_jax._packing.densest_count` reaches per seed, the ψ 0.6
+count, the densest count :func:`gearpd_jax.dem.packing.densest_count` reaches per seed, the ψ 0.6
 count and the column bound of narrow holes; then the time of ``random_packing`` for counts the
 lattice cannot hold (wall clock, one process, numpy only). Writes the figures to
 ``benchmarks/results/packing_<date>.json`` (or ``--out``).
@@ -17,7 +17,10 @@ import time
 
 import numpy as np
 
-from gearpd_jax import _packing as P
+from gearpd_jax import setup_jax  # noqa: E402
+from gearpd_jax.dem import packing as P
+
+setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
 
 HOLE_R = 7.5e-3
 

@@ -38,19 +38,23 @@ import sys
 import tempfile
 import time
 
+from gearpd_jax import setup_jax  # noqa: E402
+
+setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
+
 HERE = os.path.dirname(os.path.abspath(__file__))
 DECKS = os.path.join(HERE, "liggghts")
 THROUGHPUT = os.path.join(HERE, "throughput.py")
 
 CASES = {  # name: (description, diameter_mm, hole_depth_mm, fill) — 15 mm hole, sine excitation
-    "damper": ("3 mm, 15 × 10 mm, ψ 0.6 (issue 6's damper case)", 3.0, 10.0, 0.6),
+    "damper": ("3 mm, 15 × 10 mm, ψ 0.6 (the design study's damper case)", 3.0, 10.0, 0.6),
     "N300": ("2 mm, 15 × 20 mm, ψ 0.6", 2.0, 20.0, 0.6),
     "N3000": ("1 mm, 15 × 25 mm, ψ 0.6", 1.0, 25.0, 0.6),
 }
 PEER_NAMES = ("liggghts", "lmp_auto", "lmp_serial", "lmp_mpi")
 VARIANTS = ("frame", "mesh")
 
-# The design study of issue 6 (paper Figs. 18–19) as `gearpd sweep` runs it by default.
+# The design study (paper Figs. 18–19) as `gearpd sweep` runs it by default.
 STUDY = dict(diameters_mm=(1, 2, 3, 4, 5, 6, 7, 8, 9), load_classes=(1, 2, 3, 4, 5, 6, 7), rpm_lc=600.0,
              rpms=(200, 400, 600, 800, 1000, 1200), lc_rpm=4, fill=0.6, hole_depth_mm=30.0,
              seeds=2, holes=1, settle_s=0.005, duration_s=0.01, excitation="gear")
@@ -101,10 +105,10 @@ def study_cases():
     dt, rebuild cadence and block counts follow the library (``time_step_bounds`` with the gear
     excitation's characteristic speed, ``prepare`` of the design module); N = ⌊n⌋ + 1 slots."""
     from gearpd_jax import SimulationConfig
-    from gearpd_jax._simulate import characteristic_speed, time_step_bounds
+    from gearpd_jax.simulation import characteristic_speed, time_step_bounds
 
     try:
-        from gearpd_jax._design import continuous_count, slots_for
+        from gearpd_jax.design.objective import continuous_count, slots_for
     except ImportError:  # the refactor may move them; same formulas
         def continuous_count(d, fill, hr, hd, bf=0.6):
             return fill * bf * hr**2 * hd * 6.0 / d**3

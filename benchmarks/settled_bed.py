@@ -24,6 +24,10 @@ import platform
 import sys
 import time
 
+from gearpd_jax import setup_jax  # noqa: E402
+
+setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
+
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -45,7 +49,7 @@ def main(argv=None) -> int:
     import numpy as np
 
     import gearpd_jax as gp
-    import gearpd_jax._native as native
+    import gearpd_jax.engine.build as native
 
     if args.kernel_source:
         native._SRC = os.path.abspath(args.kernel_source)

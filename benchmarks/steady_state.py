@@ -28,6 +28,9 @@ import time
 import numpy as np
 
 import gearpd_jax as gp
+from gearpd_jax import setup_jax  # noqa: E402
+
+setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
 
 
 def _stats(rows):

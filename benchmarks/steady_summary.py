@@ -20,6 +20,9 @@ import math
 import numpy as np
 
 import gearpd_jax as gp
+from gearpd_jax import setup_jax  # noqa: E402
+
+setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
 
 
 def main(argv=None):

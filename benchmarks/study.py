@@ -1,11 +1,11 @@
-"""The design study of issue 6 (paper Figs. 18–19), timed end to end in one process.
+"""The design study (paper Figs. 18–19), timed end to end in one process.
 
 Diameters 1–9 mm × load classes 1–7 at 600 rpm, and × 200–1200 rpm at load class 4, with the
 library's default sweep ensemble (``gearpd sweep`` defaults: 2 seeds, 1 hole, ψ 0.6, e 0.7,
 gear excitation, 15 × 30 mm hole; ``--settle auto``: each diameter's batch settles as long as the
 longest pilot run over its speeds needs to reach a stationary dissipation per cycle, and every
 row records that settle and its window's stationarity test), ``--duration`` measured: 108 cases. It runs
-``gearpd_jax._sweep.sweep`` (what ``gearpd sweep`` runs) for the speed sweep at class 4 and for
+``gearpd_jax.design.sweeps.sweep`` (what ``gearpd sweep`` runs) for the speed sweep at class 4 and for
 classes 1–3, 5–7 at 600 rpm (600 rpm at class 4 is in the speed sweep), with the batch sharded
 over ``--devices`` host devices (``XLA_FLAGS=--xla_force_host_platform_device_count``; one per
 core), and writes the CSVs and ``benchmarks/results/study.json`` (wall time per part, total).
@@ -23,6 +23,10 @@ import os
 import platform
 import sys
 import time
+
+from gearpd_jax import setup_jax  # noqa: E402
+
+setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
 
 
 def settle_arg(text):
@@ -53,9 +57,9 @@ def main():
     t_start = time.perf_counter()
     import jax
 
-    from gearpd_jax import _native
-    from gearpd_jax._sweep import sweep
-    from optimize._cli import parse_range
+    from gearpd_jax.cli.options import parse_range
+    from gearpd_jax.design.sweeps import sweep
+    from gearpd_jax.engine import build as _native
 
     os.makedirs(a.out_dir, exist_ok=True)
     ds = parse_range(a.diameters_mm, "--diameters-mm")

@@ -16,6 +16,7 @@ gearpd_jax/_native).
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import platform
@@ -25,26 +26,31 @@ import sys
 import time
 
 CASES = [  # (label, diameter_mm, hole_depth_mm, fill)
-    ("N=45", 3.0, 10.0, 0.6),  # issue 6's damper case: 15 × 10 mm hole, 3 mm spheres
+    ("N=45", 3.0, 10.0, 0.6),  # the design study's damper case: 15 × 10 mm hole, 3 mm spheres
     ("N~300", 2.0, 20.0, 0.6),
     ("N~3000", 1.0, 25.0, 0.6),
 ]
 
 
 def run_case(diameter, depth, fill, precision, steps):
+    from gearpd_jax import setup_jax
+
+    setup_jax()  # in the case's own process: its environment decides the XLA flag
     import jax
 
     import gearpd_jax as gp
-    from gearpd_jax._integrate import run_blocks
+    from gearpd_jax.rollout import resolve_backend, run_blocks
 
     cfg = gp.SimulationConfig(diameter_mm=diameter, hole_depth_mm=depth, fill=fill,
                               precision=precision, excitation="sine")
     model, pos, info = gp.build(cfg)
     pairs = gp.allocate_pairs(model, pos)
-    state = gp.initial_state(model, pos, pairs)
+    backend = resolve_backend(model)
+    state = gp.initial_state(model, pos, pairs, backend=backend)
     n_blocks = max(1, steps // model.rebuild_every)
     t0 = time.perf_counter()
-    fn = jax.jit(run_blocks, static_argnums=(2,)).lower(model, state, n_blocks).compile()
+    run = functools.partial(run_blocks, checkpoint=True, backend=backend)
+    fn = jax.jit(run, static_argnums=(2,)).lower(model, state, n_blocks).compile()
     compile_s = time.perf_counter() - t0
     state, _ = fn(model, state)  # warm-up (settles a little, too)
     jax.block_until_ready(state)
@@ -61,17 +67,10 @@ def run_case(diameter, depth, fill, precision, steps):
         "compile_time_s": compile_s, "run_time_s": run_s, "cpu_time_s": cpu_s,
         "particle_steps_per_s": model.n * n_steps / run_s,
         "particle_steps_per_cpu_s": model.n * n_steps / cpu_s,
-        "kernel": _native_kernel(model),
+        "kernel": backend.name,
         "xla_flags": os.environ.get("XLA_FLAGS", ""), "load_average_1min": os.getloadavg()[0],
         "peak_rss_MB": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
     }
-
-
-def _native_kernel(model):
-    from gearpd_jax import _native
-    from gearpd_jax._forces import native_supports
-
-    return "native" if _native.resolve(model.kernel) == "native" and native_supports(model) else "jax"
 
 
 def main():

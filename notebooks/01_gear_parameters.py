@@ -20,7 +20,10 @@ import os
 import numpy as np
 
 import gearpd_jax as gp
-from gearpd_jax import _paper
+from gearpd_jax import setup_jax  # noqa: E402
+from gearpd_jax.gear import paper as _paper
+
+setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
 
 QUICK = os.environ.get("GEARPD_QUICK") == "1"
 rpm = np.arange(0.0, 1201.0, 200.0 if QUICK else 25.0)
@@ -30,7 +33,7 @@ rpm = np.arange(0.0, 1201.0, 200.0 if QUICK else 25.0)
 
 # %%
 for n in rpm[:: max(1, len(rpm) // 7)]:
-    c = gp.carrier_params_at(float(n))
+    c = gp.gear.carrier_params_at(float(n))
     print(f"{n:6.0f} rpm  Me {float(c.mass):7.4f} kg  Ke {float(c.stiffness):8.1f} N/m  "
           f"Ce {float(c.damping):7.4f} N·s/m")
 
@@ -41,14 +44,14 @@ for n in rpm[:: max(1, len(rpm) // 7)]:
 
 # %%
 worst = max(
-    abs(float(gp.carrier_params_at(float(n)).stiffness) / k - 1)
+    abs(float(gp.gear.carrier_params_at(float(n)).stiffness) / k - 1)
     for n, k in zip(_paper.TABLE5_RPM, _paper.TABLE5_KE_N_PER_M)
 )
 print(f"largest relative deviation from Table 5's Ke: {100 * worst:.2f} %")
 assert worst < 0.015
 
 # %%
-from gearpd_jax import plot_carrier_params  # noqa: E402
+from gearpd_jax.plot import plot_carrier_params  # noqa: E402
 
 fig = plot_carrier_params(rpm)
 out = os.environ.get("GEARPD_FIGURES", "docs/figures")

@@ -27,6 +27,9 @@ import os
 import numpy as np
 
 import gearpd_jax as gp
+from gearpd_jax import setup_jax  # noqa: E402
+
+setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
 
 QUICK = os.environ.get("GEARPD_QUICK") == "1"
 OUT = os.environ.get("GEARPD_FIGURES", "docs/figures")
@@ -38,7 +41,7 @@ T_END = 0.2  # s from rest; the start-up takes 0.1 s
 STEADY_FROM = 0.15  # s: the steady window of docs/gear.md
 ts = np.arange(0.0, T_END + 1e-12, 5e-6)  # 5 µs samples (the paper's Adams output: 100 µs)
 
-params = gp.torsional_preset("xiao2016")
+params = gp.gear.torsional_preset("xiao2016")
 gear = params.gear
 print(f"contact ratio {float(gear.contact_ratio):.4f}, mesh frequency "
       f"{float(gear.mesh_frequency(RPM)):.1f} Hz, mesh period {1e3 * float(gear.mesh_period(RPM)):.3f} ms")
@@ -47,8 +50,8 @@ print(f"contact ratio {float(gear.contact_ratio):.4f}, mesh frequency "
 # ## Load classes 3 and 7 (the paper's Figs. 9–11)
 
 # %%
-sols = {lc: gp.solve_torsional(RPM, gp.load_torque(lc), params, ts=ts) for lc in (3, 7)}
-metrics = {lc: {k: float(v) for k, v in gp.steady_metrics(s, RPM, gear, STEADY_FROM).items()}
+sols = {lc: gp.gear.solve_torsional(RPM, gp.gear.load_torque(lc), params, ts=ts) for lc in (3, 7)}
+metrics = {lc: {k: float(v) for k, v in gp.gear.steady_metrics(s, RPM, gear, STEADY_FROM).items()}
            for lc, s in sols.items()}
 
 PAPER = {3: (3587.9, 3505.0, 3640.0, 9.04e5), 7: (3598.6, 3470.0, 3830.0, 1.04e6)}
@@ -69,7 +72,7 @@ for lc, m in metrics.items():
 assert metrics[7]["speed_max"] - metrics[7]["speed_min"] > metrics[3]["speed_max"] - metrics[3]["speed_min"]
 
 # %%
-fig = gp.plot_gear_dynamics(sols, RPM, gear, steady_from=STEADY_FROM)
+fig = gp.plot.plot_gear_dynamics(sols, RPM, gear, steady_from=STEADY_FROM)
 fig.savefig(os.path.join(OUT, "02_gear_dynamics.png"), dpi=110)
 
 # %% [markdown]
@@ -85,14 +88,14 @@ fig.savefig(os.path.join(OUT, "02_gear_dynamics.png"), dpi=110)
 # transmission error and the mesh-mode ringing (3.4 kHz) restarted at each transition.
 
 # %%
-fig = gp.plot_mesh_stiffness(sols, RPM, gear)
+fig = gp.plot.plot_mesh_stiffness(sols, RPM, gear)
 fig.savefig(os.path.join(OUT, "02_mesh_stiffness.png"), dpi=110)
 k = np.asarray(sols[3].stiffness)[ts >= STEADY_FROM]
 print(f"k(t): mean {k.mean():.3g} N/m, min {k.min():.3g}, max {k.max():.3g} (ISO c_γα b wave)")
 # the mean mesh force carries the load: F̄ = T / r_b2
 rb2 = float(gear.base_radii()[1])
 for lc, m in metrics.items():
-    assert abs(m["mean_force"] / (gp.load_torque(lc) / rb2) - 1) < 0.01, lc
+    assert abs(m["mean_force"] / (gp.gear.load_torque(lc) / rb2) - 1) < 0.01, lc
 
 # %% [markdown]
 # ## Load classes 1–7 and the physical model (the paper's Fig. 12; full setting)
@@ -104,20 +107,20 @@ for lc, m in metrics.items():
 if not QUICK:
     sweep = {}
     for name in ("xiao2016", "physical"):
-        p = gp.torsional_preset(name)
+        p = gp.gear.torsional_preset(name)
         sweep[name] = {}
         for lc in range(1, 8):
-            s = gp.solve_torsional(RPM, gp.load_torque(lc), p, ts=ts)
+            s = gp.gear.solve_torsional(RPM, gp.gear.load_torque(lc), p, ts=ts)
             sweep[name][lc] = {k: float(v) for k, v in
-                               gp.steady_metrics(s, RPM, p.gear, STEADY_FROM).items()}
+                               gp.gear.steady_metrics(s, RPM, p.gear, STEADY_FROM).items()}
     for name, rows in sweep.items():
         print(name, "mean |α| °/s²:", " ".join(f"{rows[c]['mean_abs_accel'] * DEG:.3g}" for c in rows))
         print(name, "range °/s:   ", " ".join(
             f"{(rows[c]['speed_max'] - rows[c]['speed_min']) * DEG:.0f}" for c in rows))
-    fig = gp.plot_load_classes(sweep, rpm=RPM)
+    fig = gp.plot.plot_load_classes(sweep, rpm=RPM)
     fig.savefig(os.path.join(OUT, "02_load_classes.png"), dpi=110)
-    phys = gp.torsional_preset("physical")
-    sols_phys = {lc: gp.solve_torsional(RPM, gp.load_torque(lc), phys, ts=ts) for lc in (3, 7)}
-    fig = gp.plot_gear_dynamics(sols_phys, RPM, phys.gear, steady_from=STEADY_FROM, paper=True)
+    phys = gp.gear.torsional_preset("physical")
+    sols_phys = {lc: gp.gear.solve_torsional(RPM, gp.gear.load_torque(lc), phys, ts=ts) for lc in (3, 7)}
+    fig = gp.plot.plot_gear_dynamics(sols_phys, RPM, phys.gear, steady_from=STEADY_FROM, paper=True)
     fig.suptitle("physical preset (not calibrated), paper's Adams values in red", fontsize=9)
     fig.savefig(os.path.join(OUT, "02_gear_dynamics_physical.png"), dpi=110)

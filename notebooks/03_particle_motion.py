@@ -36,6 +36,9 @@ import time
 import numpy as np
 
 import gearpd_jax as gp
+from gearpd_jax import setup_jax  # noqa: E402
+
+setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
 
 QUICK = os.environ.get("GEARPD_QUICK") == "1"
 OUT = os.environ.get("GEARPD_FIGURES", "docs/figures")
@@ -100,14 +103,14 @@ assert x_all.mean() > 0.2 * (r_hole - r_p), "the bed is not pressed outward"
 # hole to a solid fraction of 0.72, above random close packing, 0.64)
 assert np.mean(x_all > 0) > 0.6
 
-fig = gp.plot_particle_bed(res)
+fig = gp.plot.plot_particle_bed(res)
 fig.savefig(os.path.join(OUT, "03_particle_bed.png"), dpi=110)
 
 # %% [markdown]
 # ## Over one mesh period (the paper's Fig. 15)
 
 # %%
-fig = gp.plot_particle_snapshots(res, n=SNAPS_PER_PERIOD)
+fig = gp.plot.plot_particle_snapshots(res, n=SNAPS_PER_PERIOD)
 fig.savefig(os.path.join(OUT, "03_particle_snapshots.png"), dpi=110)
 ke = [0.5 * np.asarray(model.mass) * np.sum(np.asarray(v) ** 2, axis=1) for _, _, v in res.snapshots]
 print("bed kinetic energy at the snapshots (J):", " ".join(f"{k.sum():.2e}" for k in ke[-SNAPS_PER_PERIOD:]))

@@ -11,7 +11,7 @@
 # with the mesh excitation (Fig. 16); smaller particles collide more often but dissipate less
 # per collision (Fig. 17); the total dissipation is largest at 4–5 mm for every load class
 # (Fig. 18) and every speed 200–1200 rpm (Fig. 19). This notebook runs the same studies with
-# `gearpd_jax.simulate` over an ensemble of random packings (seeds), and splits the dissipation
+# `gearpd_jax.simulation` over an ensemble of random packings (seeds), and splits the dissipation
 # into normal damping, tangential damping and sliding, and rolling friction.
 #
 # **Quick setting** (`GEARPD_QUICK=1`, what the tests run; illustrative, *not* the paper's
@@ -48,6 +48,9 @@ import time
 import numpy as np
 
 import gearpd_jax as gp
+from gearpd_jax import setup_jax  # noqa: E402
+
+setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
 
 QUICK = os.environ.get("GEARPD_QUICK") == "1"
 OUT = os.environ.get("GEARPD_FIGURES", "docs/figures")
@@ -186,7 +189,7 @@ print("max energy balance error "
 hist = {f"{r['diameter_mm']:g} mm": r for r in rows if "history" in r}
 assert hist or (not QUICK and 0 not in SEEDS), "no case kept its history"
 if hist:
-    fig = gp.plot_dissipation_history(hist, mesh_period=mesh_period(BASE_RPM))
+    fig = gp.plot.plot_dissipation_history(hist, mesh_period=mesh_period(BASE_RPM))
     save(fig, "04_dissipation_history.png")
 else:  # a part of the full setting without seed 0 (GEARPD_SEED_LIST="1,3")
     print("no seed-0 base case here: Fig. 16 is drawn by the part that runs seed 0")
@@ -201,13 +204,13 @@ for r in hist.values():
 
 # %%
 base = [r for r in rows if r["tag"] == "base"]
-fig = gp.plot_collision_counts(base)
+fig = gp.plot.plot_collision_counts(base)
 save(fig, "04_collision_counts.png")
-fig = gp.plot_dissipation_split(base)
+fig = gp.plot.plot_dissipation_split(base)
 save(fig, "04_dissipation_split.png")
-coll = gp.aggregate(base, "diameter_mm", lambda r: sum(r["collisions"].values()))[None]
-per = gp.aggregate(base, "diameter_mm", lambda r: r["dissipated_J"]["total"] / sum(r["collisions"].values()))[None]
-share_t = gp.aggregate(base, "diameter_mm", lambda r: r["dissipated_J"]["tangential"] / r["dissipated_J"]["total"])[None]
+coll = gp.design.aggregate(base, "diameter_mm", lambda r: sum(r["collisions"].values()))[None]
+per = gp.design.aggregate(base, "diameter_mm", lambda r: r["dissipated_J"]["total"] / sum(r["collisions"].values()))[None]
+share_t = gp.design.aggregate(base, "diameter_mm", lambda r: r["dissipated_J"]["tangential"] / r["dissipated_J"]["total"])[None]
 for d, c, e, st in zip(coll["x"], coll["mean"], per["mean"], share_t["mean"]):
     print(f"{d:g} mm: {c:.0f} collisions, {e:.2e} J per collision, tangential share {100 * st:.0f} %")
 
@@ -221,20 +224,20 @@ for d, c, e, st in zip(coll["x"], coll["mean"], per["mean"], share_t["mean"]):
 load_rows = [r for r in rows if r["tag"] in ("base", "load")]
 if QUICK:
     load_rows = [r for r in load_rows if r["seed"] in EXTRA_SEEDS]  # the same seeds per curve
-fig = gp.plot_dissipation_sweep(load_rows, x="diameter_mm",
+fig = gp.plot.plot_dissipation_sweep(load_rows, x="diameter_mm",
                                 by="sine_accel" if QUICK else "load_class",
                                 title="dissipation vs diameter (Fig. 18 analogue)")
 save(fig, "04_dissipation_vs_diameter.png")
 
 speed_rows = [r for r in rows if r["tag"] == "speed"
               or (r["tag"] == "base" and r["diameter_mm"] in SPEED_DIAMETERS and r["seed"] in EXTRA_SEEDS)]
-fig = gp.plot_dissipation_sweep(speed_rows, x="rpm", by="diameter_mm",
+fig = gp.plot.plot_dissipation_sweep(speed_rows, x="rpm", by="diameter_mm",
                                 title="dissipation vs speed (Fig. 19 analogue)")
 save(fig, "04_dissipation_vs_speed.png")
-for g, s in gp.aggregate(speed_rows, "rpm", "dissipated_J.total", "diameter_mm").items():
+for g, s in gp.design.aggregate(speed_rows, "rpm", "dissipated_J.total", "diameter_mm").items():
     print(f"{g:g} mm: " + ", ".join(f"{n:g} rpm {m:.2e} J" for n, m in zip(s["x"], s["mean"])))
     assert np.all(np.isfinite(s["mean"]))
-stats = gp.aggregate(base, "diameter_mm", "dissipated_J.total")[None]
+stats = gp.design.aggregate(base, "diameter_mm", "dissipated_J.total")[None]
 print("base ensemble (J): " + ", ".join(f"{d:g} mm {m:.2e} ± {e:.1e}"
                                         for d, m, e in zip(stats["x"], stats["mean"], stats["stderr"])))
 # every seed where its packing could be placed (seed 3 cannot pack ten 5 mm spheres)
@@ -258,10 +261,10 @@ MF = pathlib.Path(os.environ.get("GEARPD_MODEL_FORM_IN",
                                  ROOT / "benchmarks" / "results" / "model_form_2026-12-17"))
 mf_rows = [r for r in gp.read_cases(sorted(MF.glob("rows_*.jsonl")))
            if r["tag"] in ("base", "law=table4", "paper") and r["rpm"] == 600]
-fig = gp.plot_dissipation_sweep(mf_rows, x="diameter_mm", by="tag", quantity="per_cycle",
+fig = gp.plot.plot_dissipation_sweep(mf_rows, x="diameter_mm", by="tag", quantity="per_cycle",
                                 title="the paper's model beside the default (600 rpm, class 4)")
 fig.savefig(os.path.join(OUT, "04_paper_model_vs_default.png"), dpi=110)
-for tag, st in gp.aggregate(mf_rows, "diameter_mm", "dissipated_per_cycle_J", "tag").items():
+for tag, st in gp.design.aggregate(mf_rows, "diameter_mm", "dissipated_per_cycle_J", "tag").items():
     best = st["x"][int(np.argmax(st["mean"]))]
     print(f"{tag}: best {best:g} mm; " + ", ".join(
         f"{d:g} mm {m:.3g} ± {e:.1g}" for d, m, e in zip(st["x"], st["mean"], st["stderr"])))

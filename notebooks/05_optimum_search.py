@@ -41,6 +41,9 @@ import os
 import pathlib
 
 import gearpd_jax as gp
+from gearpd_jax import setup_jax  # noqa: E402
+
+setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
 
 QUICK = os.environ.get("GEARPD_QUICK") == "1"
 ROOT = pathlib.Path(__file__).resolve().parent.parent if "__file__" in globals() else pathlib.Path.cwd().parent
@@ -66,7 +69,7 @@ else:
 # ## The trajectory over the dissipation landscape
 
 # %%
-fig = gp.plot_search(result, iterates)
+fig = gp.plot.plot_search(result, iterates)
 fig.suptitle(f"{result['rpm']:.0f} rpm, load class {result['load_class']} — {label}", fontsize=9)
 fig.savefig(FIGURES / "05_optimum_search.png", dpi=120)
 
@@ -104,7 +107,7 @@ assert gap >= 0 and se >= 0
 # ## Design map: the optimum diameter against speed and load
 #
 # Each point is the grid diameter with the largest ensemble-mean dissipation per mesh period;
-# the bar joins the diameters within two combined standard errors of it (`gp.sweep_optimum`).
+# the bar joins the diameters within two combined standard errors of it (`gp.design.sweep_optimum`).
 # Where the bar spans most of the grid the 2-seed ensemble does not resolve the optimum at that
 # operating point: read those speeds as "flat" rather than as an optimum.
 
@@ -114,16 +117,16 @@ import glob  # noqa: E402
 study = pathlib.Path(os.environ.get("GEARPD_STUDY_DIR", ROOT / "benchmarks" / "results" / "study"))
 # class 4: the speed sweep, and the 1 mm case at 600 rpm where it was run on its own
 speed_rows = [r for f in ("lc4_600rpm_1mm.csv", "rpm_sweep_lc4.csv") if (study / f).exists()
-              for r in gp.read_sweep_csv(study / f)]
+              for r in gp.design.read_sweep_csv(study / f)]
 speed_rows = list({(r["rpm"], r["diameter_mm"]): r for r in speed_rows}.values())  # later file wins
-load_rows = [r for f in sorted(glob.glob(str(study / "lc*_600rpm*.csv"))) for r in gp.read_sweep_csv(f)]
+load_rows = [r for f in sorted(glob.glob(str(study / "lc*_600rpm*.csv"))) for r in gp.design.read_sweep_csv(f)]
 load_rows += [r for r in speed_rows if r["rpm"] == 600.0 and r["load_class"] == 4.0]
 # one row per (load class, diameter): the 600 rpm class-4 rows can be in both files
 load_rows = list({(r["load_class"], r["diameter_mm"]): r for r in load_rows}.values())
-fig = gp.plot_design_map({"rpm": speed_rows, "load_class": load_rows})
+fig = gp.plot.plot_design_map({"rpm": speed_rows, "load_class": load_rows})
 fig.savefig(FIGURES / "05_design_map.png", dpi=120)
 for by, rows in (("rpm", speed_rows), ("load_class", load_rows)):
-    for o in gp.sweep_optimum(rows, by):
+    for o in gp.design.sweep_optimum(rows, by):
         print(f"{by} {o[by]:g}: best {o['optimum_diameter_mm']:g} mm "
               f"({o['dissipated_per_cycle_J']:.3e} ± {o['stderr_per_cycle_J']:.1e} J), tied: "
               f"{', '.join(f'{d:g}' for d in o['tied_mm'])} mm "

@@ -43,7 +43,10 @@ import time
 import numpy as np
 
 import gearpd_jax as gp
-from gearpd_jax import _paper
+from gearpd_jax import setup_jax  # noqa: E402
+from gearpd_jax.gear import paper as _paper
+
+setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
 
 QUICK = os.environ.get("GEARPD_QUICK") == "1"
 OUT = os.environ.get("GEARPD_FIGURES", "docs/figures")
@@ -141,16 +144,16 @@ for r in rows:
 # ## De vs speed and diameter, beside the experiment
 
 # %%
-fig = gp.plot_damping_effect(rows)
+fig = gp.plot.plot_damping_effect(rows)
 save(fig, "06_damping_effect.png")
-by_speed = gp.aggregate(rows, "rpm", "carrier.De")[None]
+by_speed = gp.design.aggregate(rows, "rpm", "carrier.De")[None]
 for n, m in zip(by_speed["x"], by_speed["mean"]):
     ref = _paper.EXPERIMENT_DE.get(int(n))
     print(f"{n:g} rpm: De = {100 * m:+.1f} % (mean over diameters and seeds)"
           + (f"; experiment {'>' if int(n) in _paper.EXPERIMENT_DE_LOWER_BOUND else '≈'}"
              f"{100 * ref:.0f} %" if ref else ""))
 at_ref = [r for r in rows if r["rpm"] == 600.0]
-by_d = gp.aggregate(at_ref, "diameter_mm", "carrier.De")[None]
+by_d = gp.design.aggregate(at_ref, "diameter_mm", "carrier.De")[None]
 best = by_d["x"][int(np.argmax(by_d["mean"]))]
 print("600 rpm: " + ", ".join(f"{d:g} mm De = {100 * m:+.1f} %" for d, m in zip(by_d["x"], by_d["mean"]))
       + f"; largest at {best:g} mm (experiment {_paper.EXPERIMENT_BEST_DIAMETER_MM:g} mm, "
@@ -172,7 +175,7 @@ MF = pathlib.Path(os.environ.get("GEARPD_MODEL_FORM_IN",
                                  ROOT / "benchmarks" / "results" / "model_form_2026-12-17"))
 mf_rows = [r for r in gp.read_cases(sorted(MF.glob("rows_*.jsonl")))
            if r["tag"] in ("carrier=on", "paper")]
-for (tag, rpm), st in sorted(gp.aggregate(mf_rows, "diameter_mm", "carrier.De", ("tag", "rpm")).items()):
+for (tag, rpm), st in sorted(gp.design.aggregate(mf_rows, "diameter_mm", "carrier.De", ("tag", "rpm")).items()):
     ref = _paper.EXPERIMENT_DE.get(int(rpm))
     print(f"{tag}, {rpm:g} rpm: " + ", ".join(
         f"{d:g} mm De {100 * m:+.1f} ± {100 * e:.1f} %" for d, m, e in zip(st["x"], st["mean"], st["stderr"]))

@@ -9,102 +9,19 @@ import os
 import sys
 import time
 
-from gearpd_jax._config import settle_arg
-from gearpd_jax._outputs import check_out_dir, check_plot_path
+from gearpd_jax.cli.options import (
+    add_model_arguments,
+    add_target_arguments,
+    default_excitation,
+    model_config,
+    parse_grid,
+)
+from gearpd_jax.config import settle_arg
+from gearpd_jax.outputs import check_out_dir, check_plot_path
 
 VARY = ("diameter", "fill", "restitution", "friction")
-# gearpd_jax._estimators.ESTIMATORS, spelled out so that --help does not import JAX
+# gearpd_jax.design.estimators.ESTIMATORS, spelled out so that --help does not import JAX
 ESTIMATOR_CHOICES = ("fd", "spsa", "windowed", "forward", "reverse")
-
-
-MAX_RANGE_VALUES = 10_000  # values one range option may expand to
-MAX_CASES = 1000  # cases a `gearpd cases` or `gearpd sweep` grid runs without --max-cases
-
-
-def parse_range(text: str, name: str) -> list[float]:
-    """``a:b:step`` (inclusive) or ``a,b,c`` → floats; ``ValueError`` naming ``name``."""
-    try:
-        if ":" in text:
-            a, b, s = (float(t) for t in text.split(":"))
-            if not (s > 0 and b >= a and math.isfinite(a) and math.isfinite(b)):
-                raise ValueError
-            n = round((b - a) / s)
-            if n + 1 > MAX_RANGE_VALUES:
-                raise OverflowError(n + 1)
-            return [round(a + k * s, 10) for k in range(n + 1)]
-        vals = [float(t) for t in text.split(",") if t.strip()]
-        if not vals:
-            raise ValueError
-        return vals
-    except OverflowError as e:
-        raise ValueError(f"{name}: {text!r} expands to {e.args[0]:,} values, more than the "
-                         f"{MAX_RANGE_VALUES:,} one range may hold") from None
-    except ValueError:
-        raise ValueError(f"{name}: expected 'start:stop:step' or a comma list, got {text!r}") from None
-
-
-def check_grid_size(count: int, max_cases: int | None) -> None:
-    """``ValueError`` naming ``--max-cases`` when a grid has more cases than it allows."""
-    limit = MAX_CASES if max_cases is None else max_cases
-    if limit < 1:
-        raise ValueError(f"--max-cases: expected a positive integer, got {limit}")
-    if count > limit:
-        raise ValueError(f"--max-cases: the grid has {count:,} cases, more than {limit:,}"
-                         + (f" (the default; pass --max-cases {count} to run them)"
-                            if max_cases is None else ""))
-
-
-def parse_grid(text: str, option: str, variable: str, unit: str = "") -> list[float]:
-    """:func:`parse_range` within the design bounds of ``variable``; ``ValueError`` naming
-    ``option``."""
-    from gearpd_jax._design import BOUNDS
-
-    vals = parse_range(text, option)
-    lo, hi = BOUNDS[variable]
-    for v in vals:
-        if not (math.isfinite(v) and lo <= v <= hi):
-            raise ValueError(f"{option}: {v!r} is outside the {variable} bounds [{lo}, {hi}]{unit} "
-                             f"(in {text!r})")
-    return vals
-
-
-def add_target_arguments(p, what: str) -> None:
-    """``--target-stderr REL`` and ``--max-seeds N`` (``cases``, ``sweep``, ``optimize``);
-    ``what`` says what each command does to meet the target."""
-    p.add_argument("--target-stderr", type=float, default=None, metavar="REL",
-                   help=f"{what}, up to --max-seeds, until the standard error of its mean "
-                        "dissipation per cycle is below REL × the mean, e.g. 0.1 (default: --seeds "
-                        "only)")
-    p.add_argument("--max-seeds", type=int, default=32,
-                   help="the largest ensemble --target-stderr grows to (default 32)")
-
-
-def add_model_arguments(p: argparse.ArgumentParser) -> None:
-    """``--config``, ``--law`` and ``--fill-basis`` (the model choices of ``gearpd simulate``)."""
-    p.add_argument("--config", metavar="FILE.toml", default=None,
-                   help="model keys from a TOML file as gearpd simulate reads it, or a shipped "
-                   "configuration by name (xiao2016-paper: the paper's model); the design "
-                   "variables and operating point come from this command's options")
-    p.add_argument("--law", default=None, choices=("hertz", "linear", "table4"),
-                   help="contact law: hertz (Hertz–Mindlin), linear (the paper's Eq. 5, damping "
-                   "from e) or table4 (the paper's Table 4 coefficients) (default hertz)")
-    p.add_argument("--fill-basis", default=None, choices=("bulk", "solid"),
-                   help="how --fill counts spheres: bulk (N = ψ φ_bed V/v) or solid (N = ψ V/v, "
-                   "capped at the densest packing) (default bulk)")
-
-
-def model_config(args) -> dict:
-    """The SimulationConfig fields of ``--config`` (its model keys) and of the options
-    ``add_model_arguments`` set (those given, overriding the file)."""
-    from gearpd_jax._config import design_config
-
-    cfg = {}
-    if getattr(args, "config", None):
-        try:
-            cfg = design_config(args.config)
-        except ValueError as e:
-            raise ValueError(f"--config: {e}") from None
-    return cfg | {k: getattr(args, k) for k in ("law", "fill_basis") if getattr(args, k, None) is not None}
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -178,13 +95,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
 
 
-def default_excitation() -> str:
-    """The gear-mesh excitation (part of the package), as in ``gearpd simulate``."""
-    return "gear"
-
-
 def spec_from_args(args):
-    from gearpd_jax._design import DesignSpec
+    from gearpd_jax.design.objective import DesignSpec
 
     if args.seeds < 1:
         raise ValueError(f"--seeds: expected a positive integer, got {args.seeds}")
@@ -205,8 +117,8 @@ def spec_from_args(args):
 
 
 def run(args) -> dict:
-    from gearpd_jax._design import validate_design
-    from gearpd_jax._estimators import DEFAULT_STEP_REL
+    from gearpd_jax.design.estimators import DEFAULT_STEP_REL
+    from gearpd_jax.design.objective import validate_design
 
     from ._search import DEFAULT_LEARNING_RATE, bruteforce, search
 
@@ -256,7 +168,7 @@ def run(args) -> dict:
         raise ValueError(f"--max-seeds: expected at least --seeds ({args.seeds}), got {max_seeds}")
     log_file = None
     if args.out:
-        from gearpd_jax._outputs import OPTIMIZE_FILES, clear_owned
+        from gearpd_jax.outputs import OPTIMIZE_FILES, clear_owned
 
         overwrite = getattr(args, "overwrite", False)
         check_out_dir(args.out, patterns=OPTIMIZE_FILES, overwrite=overwrite)
@@ -297,7 +209,7 @@ def run(args) -> dict:
     if args.friction is not None:
         out["optimum"]["friction"] = res.design.get("friction", args.friction)
     if target is not None:  # the optimum's figure from an ensemble that meets the target
-        from gearpd_jax._design import evaluate_to_target
+        from gearpd_jax.design.objective import evaluate_to_target
 
         t_ev = time.perf_counter()
         ev = evaluate_to_target(spec, res.design["diameter"], res.design["fill"],
@@ -321,7 +233,7 @@ def run(args) -> dict:
     if args.out:
         _write_or_fallback(os.path.join(args.out, "result.json"), lambda p: _dump_json(p, out))
     if plot is not None:
-        from gearpd_jax import plot_search
+        from gearpd_jax.plot import plot_search
 
         fig = plot_search(out, res.log)
         _write_or_fallback(plot, lambda p: fig.savefig(p, dpi=120))
@@ -342,7 +254,7 @@ def _dump_json(path, obj) -> None:
 
 
 def _write_or_fallback(path, write) -> str:
-    from gearpd_jax._outputs import write_or_fallback
+    from gearpd_jax.outputs import write_or_fallback
 
     written, ok = write_or_fallback(path, write)
     if ok:

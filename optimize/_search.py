@@ -18,7 +18,7 @@ with Adam on ``-f`` in one of two coordinates (``transform``):
 
 The gradient comes from a selectable estimator (default: ensemble central finite differences with
 common random packings, the estimator that stays unbiased at long horizons; at a bound its stencil
-is one-sided, see :mod:`gearpd_jax._estimators`, and the log row's ``stencil`` says which).
+is one-sided, see :mod:`gearpd_jax.design.estimators`, and the log row's ``stencil`` says which).
 Several starts spread over the bounds; the best iterate over all starts wins. A design already
 evaluated (e.g. the box search staying on a corner, or another start arriving there) is not run
 again: the estimate is reused (the model is deterministic for a given ensemble), logged with
@@ -49,10 +49,11 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from gearpd_jax.design.estimators import estimate_gradient
+
 # Private modules for now (the lead exports them; see the report): DesignSpec, BOUNDS,
 # evaluate_design, estimate_gradient.
-from gearpd_jax._design import BOUNDS, DesignSpec, evaluate_design, evaluate_to_target
-from gearpd_jax._estimators import estimate_gradient
+from gearpd_jax.design.objective import BOUNDS, DesignSpec, evaluate_design, evaluate_to_target
 
 __all__ = ["DEFAULT_LEARNING_RATE", "TRANSFORMS", "SearchResult", "bruteforce", "search"]
 
@@ -132,7 +133,7 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
     opts = dict(estimator_options or {})
     log, total_cost, iters = [], 0.0, 0
     best = None  # (value, design, estimate)
-    memo = {}
+    memo: dict = {}
     fh = open(log_file, "a") if log_file else None  # noqa: SIM115
     bar = None
     if progress:
@@ -221,13 +222,15 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
         raise ValueError("start: no start design could be evaluated (see the iterate log)")
     tail = [r["design"] for r in log if "objective" in r][-3:]
     spread = {v: float(np.std([d[v] for d in tail])) for v in vary}
-    value, se = best[0], float(getattr(best[2], "value_stderr", float("nan")))
-    if not math.isfinite(se):
+    best_value = float(best[0])
+    best_se = float(getattr(best[2], "value_stderr", float("nan")))
+    if not math.isfinite(best_se):
         # Standard error of the objective at the best design: an ensemble evaluation.
         ev = evaluate_design(spec, *[best[1][n] for n in names])
         total_cost += 1.0
-        value, se = ev.dissipated_per_cycle_J, ev.stderr_per_cycle_J
-    return SearchResult(best[1], value, se, iters, total_cost, any_converged, log, spread)
+        best_value, best_se = ev.dissipated_per_cycle_J, ev.stderr_per_cycle_J
+    return SearchResult(best[1], best_value, best_se, iters, total_cost, any_converged, log,
+                        spread)
 
 
 def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=True, *,
@@ -258,7 +261,7 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
         bar = tqdm(total=len(pts), desc="bruteforce", unit="case", file=sys.stderr, leave=False)
     rows = []
     for d, f, e in pts:
-        row = {"diameter_mm": d, "fill": f}
+        row: dict = {"diameter_mm": d, "fill": f}
         if multi:
             row["restitution"] = e
         t0 = time.perf_counter()

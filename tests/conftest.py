@@ -3,18 +3,22 @@ import os
 # In-process CLI tests must not write a persistent compilation cache into the user's home.
 os.environ.setdefault("GEARPD_NO_CACHE", "1")
 
-import jax
-import pytest
+from gearpd_jax import setup_jax  # noqa: E402
 
-jax.config.update("jax_enable_x64", True)
+setup_jax()  # float64 and the XLA:CPU flag, before JAX starts (as the command line does)
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
+
+assert jax.config.jax_enable_x64
 
 
 @pytest.fixture
 def no_run(monkeypatch):
     """Any simulation, sweep or search fails the test: the command had to stop before it."""
     import optimize._search
-
-    from gearpd_jax import _simulate, _sweep
+    from gearpd_jax import simulation as _simulate
+    from gearpd_jax.design import sweeps as _sweep
 
     def boom(*a, **k):
         raise AssertionError("a run started although its input or output was bad")

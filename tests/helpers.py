@@ -6,7 +6,8 @@ import jax
 import jax.numpy as jnp
 
 import gearpd_jax as gp
-from gearpd_jax._integrate import step
+from gearpd_jax.dem.integrate import rebuild_pairs, step
+from gearpd_jax.rollout import resolve_backend
 
 STEEL = gp.Material(206e9, 0.28, 7850.0)
 
@@ -29,30 +30,29 @@ def make_model(radius, *, e=0.7, mu=0.0, mu_roll=0.0, dt=1e-8, law=None, omega=0
     )
 
 
-def start(model, pos, vel=None, angvel=None):
+def start(model, pos, vel=None, angvel=None, backend=None):
     pos = jnp.asarray(pos, float)
     pairs = gp.allocate_pairs(model, pos, min_per_particle=0)
-    s = gp.initial_state(model, pos, pairs, vel=vel)
+    s = gp.initial_state(model, pos, pairs, vel=vel, backend=backend)
     if angvel is not None:
         s = s.__class__(**{**{k: getattr(s, k) for k in s.__dataclass_fields__},
                            "angvel": jnp.asarray(angvel, float)})
     return s
 
 
-def trajectory(model, s, n_steps):
-    """Step-by-step scan (pair list rebuilt every rebuild_every steps); returns (state, states).
-
-    ``states`` holds pos, vel, angvel (n_steps, N, 3) after each step."""
+def trajectory(model, s, n_steps, backend=None):
+    """Step-by-step scan (pair list rebuilt every rebuild_every steps) on ``backend`` (default:
+    resolved); returns (state, states). ``states`` holds pos, vel, angvel (n_steps, N, 3) after
+    each step."""
     m = model.rebuild_every
     assert n_steps % m == 0
+    backend = resolve_backend(model) if backend is None else backend
 
     def block(st, _):
-        from gearpd_jax._integrate import rebuild_pairs
-
-        st = rebuild_pairs(model, st)
+        st = rebuild_pairs(model, st, backend)
 
         def one(x, _):
-            x = step(model, x)
+            x = step(model, x, backend)
             return x, (x.pos, x.vel, x.angvel)
 
         return jax.lax.scan(one, st, None, length=m)

@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 
 import gearpd_jax as gp
-import gearpd_jax._batch as B
-import gearpd_jax._sweep as sweep_mod
-from gearpd_jax import _design as D
+import gearpd_jax.design.batch as B
+import gearpd_jax.design.sweeps as sweep_mod
+from gearpd_jax.design import objective as D
 
 RPMS = (300.0, 900.0, 1500.0)
 X = (4.0, 0.5, 0.7)  # 8 slots of 4 mm in a 10 mm × 10 mm hole
@@ -91,8 +91,8 @@ def test_sharded_over_two_cpu_devices_equals_unsharded(batched, tmp_path):
     script = textwrap.dedent(f"""
         import json, sys
         import jax
-        import gearpd_jax._batch as B
-        from gearpd_jax import _design as D
+        import gearpd_jax.design.batch as B
+        from gearpd_jax.design import objective as D
         assert len(jax.devices()) == 2, jax.devices()
         spec = D.DesignSpec(rpm=600.0, **{SPEC_KW!r})
         ev = B.evaluate_speeds(spec, {RPMS!r}, *{X!r}, devices=None)
@@ -132,7 +132,7 @@ def test_large_spheres_are_capped_at_the_packable_count():
     with pytest.raises(ValueError, match="^fill:"):
         D.prepare(spec, [(9.0, 0.6, 0.7)], n_slots=6)
     with pytest.raises(ValueError, match="^fill:"):
-        gp.random_packing(6, 4.5e-3, 7.5e-3, 30e-3)
+        gp.dem.random_packing(6, 4.5e-3, 7.5e-3, 30e-3)
 
 
 def _rows(path):

@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import pytest
 
 import gearpd_jax as gp
-from gearpd_jax._carrier import empty_carrier_a2
+from gearpd_jax.dem.carrier import empty_carrier_a2
 
 from .helpers import make_model, start, trajectory
 
@@ -53,7 +53,7 @@ def test_gear_table_covers_the_whole_chunked_run():
     step (held end values froze the gear and shook the empty carrier: a_rms 0.80 → 6.0 m/s² at
     400 rpm in notebook 06's full setting). The empty-carrier rms equals an independent
     computation on a table built for the actual end time."""
-    from gearpd_jax import _simulate as S
+    from gearpd_jax import simulation as S
 
     cfg = gp.SimulationConfig(diameter_mm=5.0, fill=0.3, hole_depth_mm=10.0, excitation="gear",
                               gear_preset="xiao2016", load_class=4, rpm=400.0, settle=1e-3,

@@ -12,8 +12,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gearpd_jax import _carrier_params as cp
-from gearpd_jax._carrier import CarrierParams
+from gearpd_jax.dem.carrier import CarrierParams
+from gearpd_jax.gear import carrier_params as cp
 
 # Table 1 and Table 2 (0..800 rpm, step 100).
 T12_RPM = np.arange(0.0, 900.0, 100.0)

@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 import gearpd_jax as gp
-from gearpd_jax import _simulate, cli
+from gearpd_jax import simulation as _simulate
+from gearpd_jax.cli import app as cli
 
 matplotlib.use("Agg")
 
@@ -37,7 +38,7 @@ def test_rows_are_written_resumed_and_match_simulate(tmp_path, monkeypatch):
     total = np.add(np.add(h["dissip_normal"], h["dissip_tangential"]), h["dissip_rolling"])
     assert len(h["t"]) == len(total) > 1
     assert total[-1] == pytest.approx(rows[0]["dissipated_J"]["total"], rel=1e-9)
-    gp.plot_dissipation_history(rows[:1])  # draws from a row's history
+    gp.plot.plot_dissipation_history(rows[:1])  # draws from a row's history
     # rerun with the same file: nothing is simulated, the same rows come back
     monkeypatch.setattr(_simulate, "simulate", _no_simulate)
     again = gp.run_cases(cfgs, out=out, progress=False)
@@ -113,7 +114,7 @@ def test_cli_bad_input_is_refused_before_running(args, flag, tmp_path, capsys, m
 
 
 def test_default_figure_draws_one_curve_per_speed():
-    from gearpd_jax._cli_cases import _figure
+    from gearpd_jax.cli.cases import _figure
 
     rows = [{"diameter_mm": d, "rpm": n, "load_class": 4, "seed": s,
              "dissipated_J": {"total": d * n * (1 + 0.01 * s)}}
@@ -147,7 +148,7 @@ def test_target_stderr_adds_seeds_until_met(tmp_path, monkeypatch):
     msgs = []
     rows = gp.run_cases(cfgs, out=out, progress=False, log=msgs.append, target_stderr=0.1,
                         max_seeds=32)
-    stats = {g["config"]["diameter_mm"]: g for g in gp.ensemble_stats(rows, 0.1)}
+    stats = {g["config"]["diameter_mm"]: g for g in gp.design.ensemble_stats(rows, 0.1)}
     quiet, bistable = stats[4.0], stats[3.0]
     assert quiet["n"] == 4 and quiet["converged"]  # met at once: no seed added
     assert bistable["converged"] and bistable["n"] > 4

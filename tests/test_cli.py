@@ -11,9 +11,11 @@ import time
 
 import pytest
 
-from gearpd_jax import _native, _simulate, cli
-from gearpd_jax._config import SimulationConfig
-from gearpd_jax._packing import particle_count
+from gearpd_jax import simulation as _simulate
+from gearpd_jax.cli import app as cli
+from gearpd_jax.config import SimulationConfig
+from gearpd_jax.dem.packing import particle_count
+from gearpd_jax.engine import build as _native
 
 
 def _error(capsys, argv):
@@ -47,7 +49,7 @@ def test_messages_name_the_option(argv, flag, capsys, no_run, tmp_path, monkeypa
 
 
 def test_max_cases_lets_a_large_grid_through(capsys, monkeypatch, tmp_path):
-    from gearpd_jax import _cases
+    from gearpd_jax.design import cases as _cases
 
     seen = []
     monkeypatch.setattr(_cases, "run_cases", lambda configs, **kw: seen.append(len(configs)) or [])

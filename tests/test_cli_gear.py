@@ -14,7 +14,7 @@ import os
 import numpy as np
 import pytest
 
-from gearpd_jax import _cli_gear
+from gearpd_jax.cli import gear as _cli_gear
 
 ROW_KEYS = {"rpm", "f_I1_hz", "f_I2_hz", "Me_kg", "Ke_N_per_m", "Ce_N_s_per_m"}
 EXCITATION_KEYS = {

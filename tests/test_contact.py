@@ -8,7 +8,7 @@ import pytest
 from scipy.integrate import quad
 
 import gearpd_jax as gp
-from gearpd_jax._materials import effective_youngs
+from gearpd_jax.dem.materials import effective_youngs
 
 from .helpers import STEEL, make_model, start, trajectory
 
@@ -20,7 +20,7 @@ E_STAR = float(effective_youngs(STEEL, STEEL))
 def hertz_time_exact(r_eff, m_eff, v):
     # t_c = 2 δ_max/v ∫_0^1 dx / sqrt(1 - x^{5/2}), independent of the 2.868 approximation.
     integral = quad(lambda x: 1.0 / math.sqrt(1.0 - x**2.5), 0.0, 1.0)[0]
-    return 2.0 * float(gp.hertz_peak_overlap(r_eff, m_eff, E_STAR, v)) / v * integral
+    return 2.0 * float(gp.dem.hertz_peak_overlap(r_eff, m_eff, E_STAR, v)) / v * integral
 
 
 def _pair_impact(v, e=1.0, law=None, dt_frac=1 / 400, n_steps=None):
@@ -43,15 +43,15 @@ def _pair_impact(v, e=1.0, law=None, dt_frac=1 / 400, n_steps=None):
 def test_elastic_pair_impact_matches_hertz(v):
     model, s, tr, delta, dt, tc = _pair_impact(v)
     r_eff, m_eff = R / 2, M / 2
-    d_max = float(gp.hertz_peak_overlap(r_eff, m_eff, E_STAR, v))
-    f_max = float(gp.hertz_peak_force(r_eff, m_eff, E_STAR, v))
+    d_max = float(gp.dem.hertz_peak_overlap(r_eff, m_eff, E_STAR, v))
+    f_max = float(gp.dem.hertz_peak_force(r_eff, m_eff, E_STAR, v))
     assert delta.max() == pytest.approx(d_max, rel=0.01)
     f = 4 / 3 * E_STAR * math.sqrt(r_eff) * np.maximum(delta, 0) ** 1.5
     assert f.max() == pytest.approx(f_max, rel=0.01)
     t_contact = np.sum(delta > 0) * dt
     assert t_contact == pytest.approx(tc, rel=0.01)
     # the 2.868 closed form used for the default time step agrees with the exact integral
-    assert float(gp.hertz_contact_time(r_eff, m_eff, E_STAR, v)) == pytest.approx(tc, rel=1e-3)
+    assert float(gp.dem.hertz_contact_time(r_eff, m_eff, E_STAR, v)) == pytest.approx(tc, rel=1e-3)
     # elastic: rebound speed equals impact speed
     vrel = float(s.vel[1, 0] - s.vel[0, 0])
     assert vrel == pytest.approx(v, rel=1e-3)
@@ -65,7 +65,7 @@ def test_elastic_wall_impact_matches_hertz():
     z0 = -0.01 + R + 2 * v * dt
     s, tr = trajectory(model, start(model, [[0, 0, z0]], [[0, 0, -v]]), 700)
     delta = R - (np.asarray(tr[0][:, 0, 2]) + 0.01)
-    assert delta.max() == pytest.approx(float(gp.hertz_peak_overlap(R, M, E_STAR, v)), rel=0.01)
+    assert delta.max() == pytest.approx(float(gp.dem.hertz_peak_overlap(R, M, E_STAR, v)), rel=0.01)
     assert np.sum(delta > 0) * dt == pytest.approx(tc, rel=0.01)
     assert float(s.vel[0, 2]) == pytest.approx(v, rel=1e-3)
     assert int(s.ledger.collisions_pw) == 1
@@ -88,7 +88,7 @@ def test_linear_law_restitution_and_contact_time(e):
     law = gp.LinearSpringDashpot()
     r_eff, m_eff = R / 2, M / 2
     k = 4 / 3 * E_STAR * math.sqrt(r_eff)
-    zeta = -float(gp.damping_beta(e))
+    zeta = -float(gp.dem.damping_beta(e))
     t_lin = math.pi / (math.sqrt(k / m_eff) * math.sqrt(1 - zeta**2))
     v = 0.5
     dt = t_lin / 400
@@ -167,8 +167,8 @@ def _numpy_oblique(theta_deg, mu=0.3, e=0.7, v=1.0, dt_frac=1 / 300):
     from the half-step velocities; ``normal_model_hertz`` with the tensile end of the damped
     contact kept; ``tangential_model_history``: ξ += v_t dt, then the spring force −k_t ξ alone
     is tested against μ|F_n|: sliding rescales ξ and the force to the cone, sticking adds the
-    damping −γ_t v_t). Lever arm R − δ/2 as in gearpd_jax._forces. Returns (e_n, e_t, ω_y)."""
-    from gearpd_jax._materials import effective_shear
+    damping −γ_t v_t). Lever arm R − δ/2 as in gearpd_jax.dem.forces. Returns (e_n, e_t, ω_y)."""
+    from gearpd_jax.dem.materials import effective_shear
 
     g_star = float(effective_shear(STEEL, STEEL))
     th = math.radians(theta_deg)
@@ -220,17 +220,16 @@ def _numpy_oblique(theta_deg, mu=0.3, e=0.7, v=1.0, dt_frac=1 / 300):
     return vel[2] / vn, vel[0] / vt, w[1]
 
 
-def _jax_oblique(theta_deg, coulomb, friction_smoothing=0.0, mu=0.3, e=0.7, v=1.0, kernel="jax"):
-    import dataclasses
+def _jax_oblique(theta_deg, coulomb, friction_smoothing=0.0, mu=0.3, e=0.7, v=1.0):
+    from gearpd_jax.dem.integrate import JAX
 
     th = math.radians(theta_deg)
     vn, vt = v * math.cos(th), v * math.sin(th)
     dt = hertz_time_exact(R, M, vn) / 300
     law = gp.HertzMindlin(friction_smoothing=friction_smoothing, coulomb=coulomb)
     model = make_model([R], e=e, mu=mu, dt=dt, law=law, hole_radius=0.02, depth=0.02)
-    model = dataclasses.replace(model, kernel=kernel)
     z0 = -0.01 + R + 2 * vn * dt
-    s, _ = trajectory(model, start(model, [[0, 0, z0]], [[vt, 0, -vn]]), 600)
+    s, _ = trajectory(model, start(model, [[0, 0, z0]], [[vt, 0, -vn]], backend=JAX), 600, JAX)
     return float(s.vel[0, 2]) / vn, float(s.vel[0, 0]) / vt, float(s.angvel[0, 1])
 
 
@@ -267,8 +266,8 @@ def test_coulomb_form_refused_for_unknown_values():
         gp.SimulationConfig(tangential="lammps")
     cfg = gp.SimulationConfig(tangential="trial")
     assert gp.SimulationConfig.from_dict(cfg.to_dict()).tangential == "trial"
-    from gearpd_jax._config import TANGENTIAL
-    from gearpd_jax._contact import COULOMB_DEFAULT, COULOMB_FORMS
+    from gearpd_jax.config import TANGENTIAL
+    from gearpd_jax.dem.contact import COULOMB_DEFAULT, COULOMB_FORMS
 
     assert set(TANGENTIAL) == set(COULOMB_FORMS)
     assert gp.SimulationConfig().tangential == COULOMB_DEFAULT

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 import gearpd_jax as gp
-from gearpd_jax import _design as D
-from gearpd_jax._integrate import run_blocks
+from gearpd_jax.design import objective as D
+from gearpd_jax.rollout import run_blocks
 
 from .helpers import make_model, start
 
@@ -38,7 +38,7 @@ def test_slot_weights_exact_at_integers_and_continuous():
     np.testing.assert_allclose(sums, grid, atol=1e-12)  # total weight = continuous count
     # the count follows N = round(ψ φ V / v) of the engine at integer values
     n = float(D.continuous_count(4e-3, 0.6, 7.5e-3, 30e-3, 0.6))
-    assert round(n) == gp.particle_count(4e-3, 0.6, 7.5e-3, 30e-3, 0.6)
+    assert round(n) == gp.dem.particle_count(4e-3, 0.6, 7.5e-3, 30e-3, 0.6)
 
 
 def test_nested_packing_shares_leading_slots():
@@ -52,7 +52,7 @@ def test_nested_packing_shares_leading_slots():
 @pytest.fixture(scope="module")
 def bed():
     r, n = 1.5e-3, 8
-    pos = gp.random_packing(n + 1, r * 1.001, 0.0045, 0.007, seed=5, gap=0.004)
+    pos = gp.dem.random_packing(n + 1, r * 1.001, 0.0045, 0.007, seed=5, gap=0.004)
     vel = np.random.default_rng(5).normal(size=(n + 1, 3)) * 0.6
     kw = {"e": 0.7, "mu": 0.3, "mu_roll": 0.01, "dt": 2e-7, "omega": 60.0, "gravity": 9.81, "hole_radius": 0.0045,
               "depth": 0.007, "rebuild_every": 10}
@@ -118,7 +118,7 @@ def test_a_tripped_stencil_is_rerun_once_then_raises_naming_the_flag(monkeypatch
 
     import numpy as np
 
-    from gearpd_jax import _design as D
+    from gearpd_jax.design import objective as D
 
     calls = []
 

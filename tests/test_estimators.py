@@ -10,8 +10,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gearpd_jax import _design as D
-from gearpd_jax import _estimators as E
+from gearpd_jax.design import estimators as E
+from gearpd_jax.design import objective as D
 
 X0 = (4.0, 0.6, 0.7)
 BLOCKS = 5  # 5 blocks × 31 steps ≈ 75 µs of dense-bed contact dynamics

@@ -1,8 +1,8 @@
 """The native contact kernel against its specification, the pure-JAX reference.
 
-Every output of :func:`gearpd_jax._forces.contacts` (forces, torques, histories, touching flags,
-energies, counts, the carrier's wall force) must agree between ``kernel="native"`` and
-``kernel="jax"`` on dense random beds with spin, friction, rolling resistance, old histories,
+Every output of :func:`gearpd_jax.dem.forces.contacts` (forces, torques, histories, touching flags,
+energies, counts, the carrier's wall force) must agree between the native kernel and
+the JAX reference on dense random beds with spin, friction, rolling resistance, old histories,
 occupancy weights and both contact laws; tangents (jvp, grad) and vmap go through the reference
 and must agree too.
 """
@@ -16,8 +16,10 @@ import numpy as np
 import pytest
 
 import gearpd_jax as gp
-from gearpd_jax import _native
-from gearpd_jax._forces import contacts
+from gearpd_jax.dem.forces import contacts as reference_contacts
+from gearpd_jax.engine import build as _native
+from gearpd_jax.engine.contacts import contacts as native_contacts
+from gearpd_jax.rollout import resolve_backend
 
 from .helpers import make_model
 
@@ -52,14 +54,12 @@ def _bed(n=40, seed=0, law=None, occupancy=False, dtype=jnp.float64):
     return model, args
 
 
-def _with(model, kernel):
-    return eqx.tree_at(lambda m: m.kernel, model, kernel) if False else type(model)(
-        **{**{k: getattr(model, k) for k in model.__dataclass_fields__}, "kernel": kernel})
+_KERNELS = {"native": native_contacts, "jax": reference_contacts}
 
 
 def _both(model, args):
-    nat = jax.jit(lambda *a: contacts(_with(model, "native"), *a))(*args)
-    ref = jax.jit(lambda *a: contacts(_with(model, "jax"), *a))(*args)
+    nat = jax.jit(lambda *a: native_contacts(model, *a))(*args)
+    ref = jax.jit(lambda *a: reference_contacts(model, *a))(*args)
     return nat, ref
 
 
@@ -109,22 +109,22 @@ def test_native_float32():
 def test_native_vmap_equals_loop():
     model, args = _bed()
     scale = jnp.array([1.0, 0.5, 2.0])
-    f = jax.jit(jax.vmap(lambda s, *a: contacts(model, a[0], s * a[1], *a[2:]),
+    f = jax.jit(jax.vmap(lambda s, *a: native_contacts(model, a[0], s * a[1], *a[2:]),
                          in_axes=(0,) + (None,) * len(args)))
     batched = f(scale, *args)
     for k, s in enumerate(scale):
-        one = contacts(_with(model, "jax"), args[0], s * args[1], *args[2:])
-        _assert_close(jax.tree.map(lambda a: a[k], batched), one, 1e-12)
+        one = reference_contacts(model, args[0], s * args[1], *args[2:])
+        _assert_close(jax.tree.map(lambda a, k=k: a[k], batched), one, 1e-12)
 
 
 def test_native_tangents_are_the_references():
     """jvp and grad through the native path equal those of the reference (custom_jvp)."""
     model, args = _bed(n=20)
-    nat_m, ref_m = _with(model, "native"), _with(model, "jax")
+    nat_m, ref_m = "native", "jax"
 
-    def energy(mdl, e, pos):
-        mdl = eqx.tree_at(lambda m: m.restitution, mdl, e)
-        c = contacts(mdl, pos, *args[1:])
+    def energy(kernel, e, pos):
+        mdl = eqx.tree_at(lambda m: m.restitution, model, e)
+        c = _KERNELS[kernel](mdl, pos, *args[1:])
         return jnp.sum(c.f_nd * args[1]) + c.u_n + jnp.sum(c.f_t**2)
 
     e0 = jnp.asarray(0.7)
@@ -140,9 +140,16 @@ def test_native_tangents_are_the_references():
 def test_kernel_selection_errors():
     model, args = _bed(n=10)
     with pytest.raises(ValueError, match="kernel"):
-        contacts(_with(model, "fortran"), *args)
+        resolve_backend(model, "fortran")
+    assert resolve_backend(model, "jax").name == "jax"
+    assert resolve_backend(model, "native").name == "native"
     assert _native.resolve("jax") == "jax"
     assert _native.resolve("native") == "native"
+    # a law the native kernel does not implement: 'auto' falls back, 'native' refuses
+    odd = eqx.tree_at(lambda m: m.friction, model, jnp.full((10,), 0.3))
+    assert resolve_backend(odd, "auto").name == "jax"
+    with pytest.raises(ValueError, match="^kernel='native': .*not supported"):
+        resolve_backend(odd, "native")
 
 
 def test_fallback_without_compiler(monkeypatch):

@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from gearpd_jax._gear import GearPair
+from gearpd_jax.gear.geometry import GearPair
 
 M, Z, ALPHA = 4.5e-3, 24, math.radians(20.0)
 

@@ -10,9 +10,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gearpd_jax import _torsional as tr
-from gearpd_jax._excitation import AbstractExcitation
-from gearpd_jax._gear_excitation import GearExcitation, make_gear_excitation
+from gearpd_jax.dem.excitation import AbstractExcitation
+from gearpd_jax.gear import torsional as tr
+from gearpd_jax.gear.excitation import GearExcitation, make_gear_excitation
 
 N = 4001  # the sample count of tests/test_torsional.py: shared compilations
 DT = 5e-6

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import gearpd_jax as gp
-from gearpd_jax._integrate import run_blocks
+from gearpd_jax.rollout import run_blocks
 
 from .helpers import make_model, start
 
@@ -19,7 +19,7 @@ N = 8
 
 @pytest.fixture(scope="module")
 def setup():
-    pos = gp.random_packing(N, R * 1.001, 0.0045, 0.007, seed=5, gap=0.004)
+    pos = gp.dem.random_packing(N, R * 1.001, 0.0045, 0.007, seed=5, gap=0.004)
     vel = np.random.default_rng(5).normal(size=(N, 3)) * 0.6
     base = make_model(jnp.full(N, R), e=0.7, mu=0.3, mu_roll=0.01, dt=2e-7, omega=60.0,
                       gravity=9.81, hole_radius=0.0045, depth=0.007, rebuild_every=10,

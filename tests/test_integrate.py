@@ -13,7 +13,7 @@ R = 1.5e-3
 
 
 def _bed(n=12, seed=3):
-    pos = gp.random_packing(n, R, 0.006, 0.008, seed=seed)
+    pos = gp.dem.random_packing(n, R, 0.006, 0.008, seed=seed)
     vel = np.random.default_rng(seed).normal(size=(n, 3)) * 0.5
     return pos, vel
 

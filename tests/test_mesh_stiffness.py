@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 from scipy.integrate import quad
 
-from gearpd_jax import _mesh_stiffness as ms
-from gearpd_jax._gear import GearPair
+from gearpd_jax.gear import mesh as ms
+from gearpd_jax.gear.geometry import GearPair
 
 GEAR = GearPair()
 N_PER_MM_UM = 1e9  # 1 N/(mm·µm) in N/m²

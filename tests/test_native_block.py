@@ -15,9 +15,17 @@ import numpy as np
 import pytest
 
 import gearpd_jax as gp
-from gearpd_jax import _native
-from gearpd_jax._integrate import run_blocks
-from gearpd_jax._native_block import block_supported, native_block, reference_block
+from gearpd_jax.dem.integrate import JAX as JAX_BACKEND
+from gearpd_jax.dem.integrate import run_blocks
+from gearpd_jax.engine import build as _native
+from gearpd_jax.engine.backend import NativeBackend
+from gearpd_jax.engine.block import native_block, reference_block
+from gearpd_jax.engine.contacts import supports
+from gearpd_jax.engine.rebuild import KEEP_FRACTION, rebuild_native
+
+NATIVE = NativeBackend()
+NATIVE_T = NativeBackend(tangent="native")  # the block's tangent on dual numbers in C++
+JAX = None  # run_blocks' default: the pure-JAX specification
 
 pytestmark = pytest.mark.skipif(not _native.available(),
                                 reason=f"native kernel not built: {_native.reason()}")
@@ -34,8 +42,7 @@ def _case(carrier=True, occupancy=False, frame="full", law="hertz"):
     vel = np.random.default_rng(1).normal(0.0, 0.5, (model.n, 3))
     s = gp.initial_state(model, pos, pairs, vel=vel)
     # run a little with the JAX kernel so that contacts, histories and spins are live
-    ref = dataclasses.replace(model, kernel="jax")
-    s, _ = jax.jit(run_blocks, static_argnums=(2,))(ref, s, 60)
+    s, _ = jax.jit(run_blocks, static_argnums=(2,))(model, s, 60)
     return model, s
 
 
@@ -59,15 +66,15 @@ def _compare(a, b, rtol):
 def test_native_block_equals_jax_steps(carrier, occupancy, frame):
     model, s = _case(carrier, occupancy, frame)
     assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(s) if jnp.issubdtype(x.dtype, jnp.floating))
-    nat = dataclasses.replace(model, kernel="native")
-    assert block_supported(nat)
+    nat = NATIVE
+    assert supports(model)
     assert int(s.ledger.collisions_pp) > 0 and int(s.ledger.collisions_pw) > 0
-    a = jax.jit(native_block)(nat, s)
-    b = jax.jit(reference_block)(nat, s)
+    a = jax.jit(lambda m, x: native_block("reference", m, x))(model, s)
+    b = jax.jit(reference_block)(model, s)
     _compare(a, b, 1e-10)
     # and a few blocks with rebuilds through run_blocks (the path rollouts take)
-    (sa, ra) = jax.jit(run_blocks, static_argnums=(2,))(nat, s, 5)
-    (sb, rb) = jax.jit(run_blocks, static_argnums=(2,))(dataclasses.replace(model, kernel="jax"), s, 5)
+    (sa, ra) = jax.jit(lambda m, x: run_blocks(m, x, 5, True, nat))(model, s)
+    (sb, rb) = jax.jit(run_blocks, static_argnums=(2,))(model, s, 5)
     _compare(ra, rb, 1e-8)
     assert float(sa.ledger.dissipated) > float(s.ledger.dissipated)
 
@@ -79,15 +86,15 @@ def test_native_block_coulomb_forms(coulomb, eps):
     model, s = _case(carrier=False)
     law = dataclasses.replace(model.law, coulomb=coulomb, friction_smoothing=eps)
     model = eqx.tree_at(lambda m: m.law, model, law)
-    nat = dataclasses.replace(model, kernel="native")
-    _compare(jax.jit(native_block)(nat, s), jax.jit(reference_block)(nat, s), 1e-10)
-    ref = dataclasses.replace(model, kernel="jax")
+    _compare(jax.jit(lambda m, x: native_block("reference", m, x))(model, s), jax.jit(reference_block)(model, s), 1e-10)
+    ref = JAX
 
-    def run(mu, mdl):
-        return run_blocks(eqx.tree_at(lambda m: m.friction, mdl, mu), s, 2)[0].ledger.dissipated
+    def run(mu, backend):
+        return run_blocks(eqx.tree_at(lambda m: m.friction, model, mu), s, 2, True,
+                          backend or JAX_BACKEND)[0].ledger.dissipated
 
     mu0, one = jnp.asarray(0.3), jnp.ones(())
-    t_nat = jax.jit(lambda x: jax.jvp(lambda q: run(q, dataclasses.replace(nat, tangent="native")),
+    t_nat = jax.jit(lambda x: jax.jvp(lambda q: run(q, NATIVE_T),
                                       (x,), (one,))[1])(mu0)
     t_ref = jax.jit(lambda x: jax.jvp(lambda q: run(q, ref), (x,), (one,))[1])(mu0)
     np.testing.assert_allclose(t_nat, t_ref, rtol=1e-8)
@@ -96,16 +103,16 @@ def test_native_block_coulomb_forms(coulomb, eps):
 @pytest.mark.slow  # 51 s; the linear law's native forces are in tests/test_forces.py
 def test_native_block_linear_law_and_gradients():
     model, s = _case(carrier=False, law="linear")
-    nat = dataclasses.replace(model, kernel="native")
-    _compare(jax.jit(native_block)(nat, s), jax.jit(reference_block)(nat, s), 1e-10)
+    nat = NATIVE
+    _compare(jax.jit(lambda m, x: native_block("reference", m, x))(model, s), jax.jit(reference_block)(model, s), 1e-10)
 
-    def objective(e, mdl):
-        mdl = eqx.tree_at(lambda m: m.restitution, mdl, e)
-        st, _ = run_blocks(mdl, s, 2)
+    def objective(e, backend):
+        mdl = eqx.tree_at(lambda m: m.restitution, model, e)
+        st, _ = run_blocks(mdl, s, 2, True, backend or JAX_BACKEND)
         return st.ledger.dissipated
 
     e0 = jnp.asarray(0.7)
-    ref = dataclasses.replace(model, kernel="jax")
+    ref = JAX
     g_nat = jax.jit(jax.grad(objective))(e0, nat)
     g_ref = jax.jit(jax.grad(objective))(e0, ref)
     np.testing.assert_allclose(g_nat, g_ref, rtol=1e-8)
@@ -115,13 +122,12 @@ def test_native_block_linear_law_and_gradients():
 
 def test_native_block_vmap():
     model, s = _case(carrier=True)
-    nat = dataclasses.replace(model, kernel="native")
     es = jnp.array([0.5, 0.9])
-    f = jax.jit(jax.vmap(lambda e: native_block(eqx.tree_at(lambda m: m.restitution, nat, e), s)))
+    f = jax.jit(jax.vmap(lambda e: native_block("reference", eqx.tree_at(lambda m: m.restitution, model, e), s)))
     batched = f(es)
     for q, e in enumerate(es):
-        one = reference_block(eqx.tree_at(lambda m: m.restitution, nat, e), s)
-        _compare(jax.tree.map(lambda a: a[q], batched), one, 1e-10)
+        one = reference_block(eqx.tree_at(lambda m: m.restitution, model, e), s)
+        _compare(jax.tree.map(lambda a, q=q: a[q], batched), one, 1e-10)
 
 
 def _float_leaves(tree):
@@ -138,13 +144,13 @@ def test_native_tangent_equals_reference_jvp():
     directions as lanes of one dual pass) contracts to the same tangent; and under vmap. Reverse
     mode keeps the reference (tested above)."""
     model, s = _case(carrier=False, occupancy=True)
-    nat = dataclasses.replace(model, kernel="native", tangent="native")
-    ref = dataclasses.replace(model, kernel="jax")
+    nat = NATIVE_T
+    ref = JAX
 
-    def run(x, mdl):  # x = (restitution, radius scale, friction)
-        mdl = eqx.tree_at(lambda m: (m.restitution, m.radius, m.friction), mdl,
-                          (x[0], mdl.radius * x[1], x[2]))
-        return run_blocks(mdl, s, 3)
+    def run(x, backend):  # x = (restitution, radius scale, friction)
+        mdl = eqx.tree_at(lambda m: (m.restitution, m.radius, m.friction), model,
+                          (x[0], model.radius * x[1], x[2]))
+        return run_blocks(mdl, s, 3, True, backend or JAX_BACKEND)
 
     x0 = jnp.array([0.7, 1.0, 0.3])
     t = jnp.array([1.0, 0.01, 0.5])
@@ -167,7 +173,7 @@ def test_native_tangent_equals_reference_jvp():
     vj = jax.jit(jax.vmap(lambda e: jax.jvp(lambda q: run(q, nat), (x0.at[0].set(e),), (t,))[1]))(es)
     for q, e in enumerate(es):
         one = jvp_ref(x0.at[0].set(e), t)[1]
-        for x, y in zip(_float_leaves(jax.tree.map(lambda a: a[q], vj)), _float_leaves(one)):
+        for x, y in zip(_float_leaves(jax.tree.map(lambda a, q=q: a[q], vj)), _float_leaves(one)):
             _close(x, y)
 
 
@@ -177,13 +183,13 @@ def test_native_tangent_direction_groups():
     directions: jacfwd through the native tangent contracts to the reference jvp, and the value
     taken beside it (vmap of jvp, value unbatched) is the forward run's to rounding."""
     model, s = _case(carrier=True)
-    nat = dataclasses.replace(model, kernel="native", tangent="native")
-    ref = dataclasses.replace(model, kernel="jax")
+    nat = NATIVE_T
+    ref = JAX
 
-    def run(x, mdl):  # 5 inputs: restitution and friction enter twice
-        mdl = eqx.tree_at(lambda m: (m.restitution, m.radius, m.friction), mdl,
-                          (x[0] + x[3], mdl.radius * x[1], x[2] + x[4]))
-        st, rec = run_blocks(mdl, s, 2)
+    def run(x, backend):  # 5 inputs: restitution and friction enter twice
+        mdl = eqx.tree_at(lambda m: (m.restitution, m.radius, m.friction), model,
+                          (x[0] + x[3], model.radius * x[1], x[2] + x[4]))
+        st, rec = run_blocks(mdl, s, 2, True, backend or JAX_BACKEND)
         return rec.dissip_normal + rec.dissip_tangential, st.vel
 
     x0 = jnp.array([0.7, 1.0, 0.3, 0.0, 0.0])
@@ -207,16 +213,15 @@ def test_native_tangent_direction_groups():
 
 
 def test_tangent_option_is_checked():
-    model, _ = _case(carrier=False)
     with pytest.raises(ValueError, match="tangent"):
-        dataclasses.replace(model, tangent="dual")
+        NativeBackend(tangent="dual")
 
 
 @pytest.mark.parametrize("d,depth", [(2.0, 6.0), (1.0, 8.0)])
 def test_native_rebuild_equals_jax_md(d, depth):
     """Same pairs, order, history carry-over and flags as jax-md's cell list + sort."""
-    from gearpd_jax import _pairs
-    from gearpd_jax._integrate import shifted
+    from gearpd_jax.dem import pairs as _pairs
+    from gearpd_jax.dem.integrate import shifted
 
     cfg = gp.SimulationConfig(diameter_mm=d, hole_depth_mm=depth, fill=0.6, excitation="sine")
     model, pos, _ = gp.build(cfg)
@@ -228,7 +233,7 @@ def test_native_rebuild_equals_jax_md(d, depth):
                       jnp.asarray((rng.uniform(size=ps.touching.shape) < 0.5) & live),
                       jnp.asarray(rng.uniform(0, 0.6 * model.skin, model.n))))
     moved = pos + jnp.asarray(rng.normal(0, 0.2 * model.skin, pos.shape))
-    a, oa, va = jax.jit(lambda q, x: _pairs.rebuild_native(q, x, model.skin, model.cutoff))(ps, moved)
+    a, oa, va = jax.jit(lambda q, x: rebuild_native(q, x, model.skin, model.cutoff))(ps, moved)
     b, ob, vb = jax.jit(lambda q, x: _pairs.rebuild(q, shifted(model, x), model.skin))(ps, moved)
     assert int(jnp.sum(a.idx[1] < model.n)) > model.n  # a real list
     assert int(jnp.sum(a.key != b.key)) == 0
@@ -238,7 +243,7 @@ def test_native_rebuild_equals_jax_md(d, depth):
     # overflow: a list too small for the pairs raises the flag
     small = eqx.tree_at(lambda q: (q.key, q.xi, q.touching), ps,
                         (ps.key[: model.n], ps.xi[: model.n], ps.touching[: model.n]))
-    _, o_small, _ = _pairs.rebuild_native(small, moved, model.skin, model.cutoff)
+    _, o_small, _ = rebuild_native(small, moved, model.skin, model.cutoff)
     assert bool(o_small)
 
 
@@ -246,14 +251,14 @@ def test_native_rebuild_keeps_a_list_that_is_still_complete():
     """While no particle has travelled more than KEEP_FRACTION of the skin, the native rebuild
     keeps the list (same slots, histories, accumulating paths), and the kept list still holds
     every pair a forced rebuild finds within the contact reach; past the fraction it rebuilds."""
-    from gearpd_jax import _pairs
+    from gearpd_jax.dem import pairs as _pairs
 
     cfg = gp.SimulationConfig(diameter_mm=2.0, hole_depth_mm=6.0, fill=0.6, excitation="sine")
     model, pos, _ = gp.build(cfg)
     ps = gp.allocate_pairs(model, pos)
     rng = np.random.default_rng(1)
     live = np.asarray(ps.idx[1] < model.n)
-    travel = _pairs.KEEP_FRACTION * model.skin
+    travel = KEEP_FRACTION * model.skin
     step = rng.normal(size=pos.shape)
     step *= 0.99 * travel / np.linalg.norm(step, axis=1, keepdims=True)  # each moved < travel
     ps = eqx.tree_at(lambda q: (q.xi, q.touching, q.path), ps,
@@ -261,7 +266,7 @@ def test_native_rebuild_keeps_a_list_that_is_still_complete():
                       jnp.asarray((rng.uniform(size=ps.touching.shape) < 0.5) & live),
                       jnp.full((model.n,), 0.99 * travel)))
     moved = pos + jnp.asarray(step)
-    kept, over, viol = jax.jit(lambda q, x: _pairs.rebuild_native(q, x, model.skin, model.cutoff))(ps, moved)
+    kept, over, viol = jax.jit(lambda q, x: rebuild_native(q, x, model.skin, model.cutoff))(ps, moved)
     for x, y in ((kept.key, ps.key), (kept.idx, ps.idx), (kept.xi, ps.xi),
                  (kept.touching, ps.touching), (kept.path, ps.path)):
         np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
@@ -275,7 +280,7 @@ def test_native_rebuild_keeps_a_list_that_is_still_complete():
     assert near.any() and set(np.asarray(forced.key)[real][near]) <= set(np.asarray(kept.key).tolist())
     # one particle past the fraction: a real rebuild, paths reset
     far = eqx.tree_at(lambda q: q.path, ps, ps.path.at[0].set(1.01 * travel))
-    new, _, _ = _pairs.rebuild_native(far, moved, model.skin, model.cutoff)
+    new, _, _ = rebuild_native(far, moved, model.skin, model.cutoff)
     np.testing.assert_array_equal(np.asarray(new.key), np.asarray(forced.key))
     assert float(jnp.max(new.path)) == 0.0
 
@@ -283,7 +288,7 @@ def test_native_rebuild_keeps_a_list_that_is_still_complete():
 def test_skin_check_ignores_zero_weight_slots():
     """A ghost slot (w = 0) may outrun the skin: it exerts nothing, so it trips nothing; a slot
     of any positive weight still does."""
-    from gearpd_jax import _pairs
+    from gearpd_jax.dem import pairs as _pairs
 
     cfg = gp.SimulationConfig(diameter_mm=2.0, hole_depth_mm=6.0, fill=0.6, excitation="sine")
     model, pos, _ = gp.build(cfg)
@@ -291,7 +296,7 @@ def test_skin_check_ignores_zero_weight_slots():
     path = jnp.zeros(model.n).at[3].set(model.skin)  # slot 3 moved a whole skin
     ps = eqx.tree_at(lambda q: q.path, ps, path)
     w = jnp.ones(model.n).at[3].set(0.0)
-    for rebuild in (lambda q, wt: _pairs.rebuild_native(q, pos, model.skin, model.cutoff, wt),
+    for rebuild in (lambda q, wt: rebuild_native(q, pos, model.skin, model.cutoff, wt),
                     lambda q, wt: _pairs.rebuild(q, pos + model.origin_shift, model.skin, wt)):
         assert bool(rebuild(ps, None)[2]) and bool(rebuild(ps, w.at[3].set(0.01))[2])
         assert not bool(rebuild(ps, w)[2])

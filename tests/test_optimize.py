@@ -8,11 +8,11 @@ import math
 
 import pytest
 
-import gearpd_jax._sweep as sweep_mod
+import gearpd_jax.design.sweeps as sweep_mod
 import optimize._search as search_mod
-from gearpd_jax import _cli_design
-from gearpd_jax._design import DesignSpec, Evaluation
-from gearpd_jax._estimators import GradientEstimate
+from gearpd_jax.cli import design as _cli_design
+from gearpd_jax.design.estimators import GradientEstimate
+from gearpd_jax.design.objective import DesignSpec, Evaluation
 from optimize._cli import main as optimize_main
 
 D_STAR, F_STAR = 4.3, 0.55
@@ -201,7 +201,7 @@ def _corner_f(d, f):  # maximum on the corner d = 1 mm (lower bound), ψ = 0.95 
 def _corner_estimate(name, spec, x, vary, **_):
     import numpy as np
 
-    from gearpd_jax._design import validate_design
+    from gearpd_jax.design.objective import validate_design
 
     validate_design(*x)  # an iterate outside the bounds would be a bug
     g = {"diameter": -0.05e-3, "fill": 0.5e-3}
@@ -379,13 +379,13 @@ def test_sweep_target_stderr_reruns_noisy_cases_with_more_seeds(monkeypatch, tmp
 
 
 def gp_read(path):
-    from gearpd_jax import read_sweep_csv
+    from gearpd_jax.design import read_sweep_csv
 
     return read_sweep_csv(str(path))
 
 
 def test_evaluate_to_target_grows_the_ensemble(monkeypatch):
-    import gearpd_jax._design as design
+    import gearpd_jax.design.objective as design
 
     monkeypatch.setattr(design, "evaluate_design", _noisy_eval)
     spec = DesignSpec(rpm=600, seeds=(0, 1, 2, 3))

@@ -1,5 +1,5 @@
 """Output paths checked before a run, one writer per file, duplicates dropped on reading, results
-never lost to an output error (:mod:`gearpd_jax._outputs` and the commands that use it)."""
+never lost to an output error (:mod:`gearpd_jax.outputs` and the commands that use it)."""
 
 import csv
 import json
@@ -8,7 +8,8 @@ import os
 import pytest
 
 import gearpd_jax as gp
-from gearpd_jax import _outputs, cli
+from gearpd_jax import outputs as _outputs
+from gearpd_jax.cli import app as cli
 
 TINY = ["--diameter-mm", "3", "--hole-depth-mm", "10", "--duration", "0.0005", "--settle",
         "0.0005", "--excitation", "sine", "--no-progress"]
@@ -62,7 +63,7 @@ def test_an_earlier_runs_directory_is_refused_without_overwrite(tmp_path, capsys
 
 
 def test_a_result_is_kept_when_its_output_cannot_be_written(tmp_path, capsys, monkeypatch):
-    from gearpd_jax import _io
+    from gearpd_jax import write as _io
 
     d = tmp_path / "run"
     d.mkdir()
@@ -107,7 +108,7 @@ def test_one_writer_per_file(tmp_path):
                 pass
         with pytest.raises(ValueError, match="^out: .*being written"):
             gp.run_cases([gp.SimulationConfig(diameter_mm=3.0)], out=out, progress=False)
-    from gearpd_jax import _sweep
+    from gearpd_jax.design import sweeps as _sweep
 
     csv_out = tmp_path / "s.csv"
     with _outputs.exclusive_writer(csv_out, "out_path"):
@@ -129,7 +130,7 @@ def test_duplicate_rows_are_dropped_with_a_warning(tmp_path):
         rows = gp.read_cases(f)
     assert [r["diameter_mm"] for r in rows] == [3.0, 4.0]
 
-    from gearpd_jax._sweep import COLUMNS
+    from gearpd_jax.design.sweeps import COLUMNS
 
     s = tmp_path / "sweep.csv"
     with open(s, "w", newline="") as fh:
@@ -142,7 +143,7 @@ def test_duplicate_rows_are_dropped_with_a_warning(tmp_path):
         for d in (3, 4, 3):
             w.writerow(dict(base, diameter_mm=d))
     with pytest.warns(UserWarning, match="1 duplicate"):
-        rows = gp.read_sweep_csv(s)
+        rows = gp.design.read_sweep_csv(s)
     assert [r["diameter_mm"] for r in rows] == [3.0, 4.0]
 
 

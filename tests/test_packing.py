@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 import gearpd_jax as gp
-from gearpd_jax import _packing as P
+from gearpd_jax.dem import packing as P
 
 HOLE_R = 7.5e-3  # the 15 mm hole
 
@@ -115,7 +115,7 @@ def assert_valid(p, n, radius, hole_radius, hole_depth):
 def test_lattice_path_is_unchanged(n, radius, hole_radius, hole_depth, seed, gap):
     ref = _ref_lattice_packing(n, radius, hole_radius, hole_depth, seed=seed, gap=gap)
     assert ref is not None  # a lattice holds n: the path under test
-    got = gp.random_packing(n, radius, hole_radius, hole_depth, seed=seed, gap=gap)
+    got = gp.dem.random_packing(n, radius, hole_radius, hole_depth, seed=seed, gap=gap)
     np.testing.assert_array_equal(got, ref)
 
 
@@ -124,32 +124,32 @@ def test_valid_small_fallback_beds_are_unchanged():
     args = (8, 1.5e-3 * 1.001, 4.5e-3, 7e-3)
     ref = _ref_small_fallback(*args, seed=5, gap=0.004)
     assert_valid(ref, *args)
-    np.testing.assert_array_equal(gp.random_packing(*args, seed=5, gap=0.004), ref)
+    np.testing.assert_array_equal(gp.dem.random_packing(*args, seed=5, gap=0.004), ref)
 
 
 @pytest.mark.parametrize("seed", range(16))
 def test_ten_5mm_spheres_in_the_15x10_hole(seed):
     r, depth = 2.5e-3, 10e-3
-    assert gp.particle_count(2 * r, 0.6, HOLE_R, depth) == 10
-    p = gp.random_packing(10, r, HOLE_R, depth, seed=seed)
+    assert gp.dem.particle_count(2 * r, 0.6, HOLE_R, depth) == 10
+    p = gp.dem.random_packing(10, r, HOLE_R, depth, seed=seed)
     assert_valid(p, 10, r, HOLE_R, depth)
 
 
 def test_grown_packing_is_reproducible():
     r, depth = 2.5e-3, 10e-3
     assert _lattice_count(r, HOLE_R, depth, seed=3) < 10  # the grown path
-    a = gp.random_packing(10, r, HOLE_R, depth, seed=3)
-    np.testing.assert_array_equal(a, gp.random_packing(10, r, HOLE_R, depth, seed=3))
-    assert not np.array_equal(a, gp.random_packing(10, r, HOLE_R, depth, seed=4))
+    a = gp.dem.random_packing(10, r, HOLE_R, depth, seed=3)
+    np.testing.assert_array_equal(a, gp.dem.random_packing(10, r, HOLE_R, depth, seed=3))
+    assert not np.array_equal(a, gp.dem.random_packing(10, r, HOLE_R, depth, seed=4))
 
 
 @pytest.mark.parametrize("diameter_mm", [6.0, 7.0])
 def test_large_spheres_at_fill_06_in_the_15x30_hole(diameter_mm):
     r, depth = diameter_mm * 0.5e-3, 30e-3
-    n = gp.particle_count(2 * r, 0.6, HOLE_R, depth, 0.6)  # 17 and 11
+    n = gp.dem.particle_count(2 * r, 0.6, HOLE_R, depth, 0.6)  # 17 and 11
     for seed in range(8):
         assert _lattice_count(r, HOLE_R, depth, seed=seed) < n  # beyond the lattice
-        assert_valid(gp.random_packing(n, r, HOLE_R, depth, seed=seed), n, r, HOLE_R, depth)
+        assert_valid(gp.dem.random_packing(n, r, HOLE_R, depth, seed=seed), n, r, HOLE_R, depth)
 
 
 def _column_bound(radius, hole_radius, hole_depth):
@@ -163,13 +163,13 @@ def _column_bound(radius, hole_radius, hole_depth):
 def test_8_and_9mm_at_fill_06_do_not_fit_and_the_densest_count_is_reached(diameter_mm, most):
     # ψ 0.6 asks for 7 × 8 mm and 5 × 9 mm: more than the column holds (6 and 4)
     r, depth = diameter_mm * 0.5e-3, 30e-3
-    n = gp.particle_count(2 * r, 0.6, HOLE_R, depth, 0.6)
+    n = gp.dem.particle_count(2 * r, 0.6, HOLE_R, depth, 0.6)
     assert _column_bound(r, HOLE_R, depth) == most < n
     for seed in range(2):
         assert P.densest_count(r, HOLE_R, depth, seed=seed) == most
-        assert_valid(gp.random_packing(most, r, HOLE_R, depth, seed=seed), most, r, HOLE_R, depth)
+        assert_valid(gp.dem.random_packing(most, r, HOLE_R, depth, seed=seed), most, r, HOLE_R, depth)
         with pytest.raises(ValueError, match=f"^fill: .*at most {most} \\(densest count"):
-            gp.random_packing(n, r, HOLE_R, depth, seed=seed)
+            gp.dem.random_packing(n, r, HOLE_R, depth, seed=seed)
 
 
 def test_impossible_count_names_fill_and_the_densest_count():
@@ -180,11 +180,11 @@ def test_impossible_count_names_fill_and_the_densest_count():
     assert 10 <= most < n
     assert P.max_packable(r, HOLE_R, depth, seed=2) == most
     with pytest.raises(ValueError, match=f"^fill: {n} particles .*at most {most} \\(densest count"):
-        gp.random_packing(n, r, HOLE_R, depth, seed=2)
+        gp.dem.random_packing(n, r, HOLE_R, depth, seed=2)
     # one more than the densest count fails the same way; the densest count itself is placed
     with pytest.raises(ValueError, match=f"at most {most} "):
-        gp.random_packing(most + 1, r, HOLE_R, depth, seed=2)
-    assert_valid(gp.random_packing(most, r, HOLE_R, depth, seed=2), most, r, HOLE_R, depth)
+        gp.dem.random_packing(most + 1, r, HOLE_R, depth, seed=2)
+    assert_valid(gp.dem.random_packing(most, r, HOLE_R, depth, seed=2), most, r, HOLE_R, depth)
 
 
 def test_densest_count_is_at_least_the_lattice():

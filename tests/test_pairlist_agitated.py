@@ -37,11 +37,14 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gearpd_jax import _native, _pairs, _simulate
-from gearpd_jax._config import SimulationConfig
-from gearpd_jax._integrate import initial_state, rebuild_pairs, run_blocks, step
-from gearpd_jax._native_block import block_supported, native_block
-from gearpd_jax._simulate import allocate_pairs, build, simulate
+from gearpd_jax import simulation as _simulate
+from gearpd_jax.config import SimulationConfig
+from gearpd_jax.dem import pairs as _pairs
+from gearpd_jax.dem.integrate import JAX, initial_state, rebuild_pairs, run_blocks
+from gearpd_jax.engine import build as _native
+from gearpd_jax.engine import rebuild as _rebuild
+from gearpd_jax.engine.backend import NativeBackend
+from gearpd_jax.simulation import allocate_pairs, build, simulate
 
 DT = 5e-7
 SETTLE_STEPS = 1176  # = 42 * 28: whole blocks at cadences 1, 2, 3 and the default 28
@@ -59,7 +62,11 @@ KERNELS = [
 
 def _model(kernel, rebuild_every):
     model, pos, _ = build(CFG)
-    return dataclasses.replace(model, kernel=kernel, rebuild_every=rebuild_every), pos
+    return dataclasses.replace(model, rebuild_every=rebuild_every), pos
+
+
+def _backend(kernel):
+    return NativeBackend() if kernel == "native" else JAX
 
 
 def test_case_is_ten_spheres_with_default_cadence_28():
@@ -89,8 +96,9 @@ def agitated():
     kernel when available): the bed is then in flight, with impacts and lasting contacts."""
     kernel = "native" if _native.available() else "jax"
     model, pos = _model(kernel, 28)
-    s = initial_state(model, pos, allocate_pairs(model, pos))
-    s, _ = jax.jit(run_blocks, static_argnums=2)(model, s, SETTLE_STEPS // 28)
+    backend = _backend(kernel)
+    s = initial_state(model, pos, allocate_pairs(model, pos), backend=backend)
+    s, _ = jax.jit(lambda m, x: run_blocks(m, x, SETTLE_STEPS // 28, True, backend))(model, s)
     return s
 
 
@@ -98,8 +106,7 @@ def _rollout_checked(s, kernel, force_real_rebuild, n_blocks, m=2):
     model, _ = _model(kernel, m)
     n, r, cutoff = model.n, float(model.r_max), float(model.cutoff)
     upper = jnp.triu(jnp.ones((n, n), bool), 1)
-    native = block_supported(model)
-    assert native == (kernel == "native")
+    backend = _backend(kernel)
 
     def block(st, _):
         d = jnp.linalg.norm(st.pos[:, None, :] - st.pos[None, :, :], axis=-1)
@@ -107,7 +114,7 @@ def _rollout_checked(s, kernel, force_real_rebuild, n_blocks, m=2):
         if force_real_rebuild:  # a path over KEEP_FRACTION * skin (< skin / 2) forces a real one
             st = dataclasses.replace(st, pairs=dataclasses.replace(
                 st.pairs, path=jnp.maximum(st.pairs.path, 0.2 * model.skin)))
-        st = rebuild_pairs(model, st)
+        st = rebuild_pairs(model, st, backend)
         xi1, t1, l1 = _dense(n, st.pairs)
         real = jnp.all(st.pairs.path == 0)  # a kept native list keeps its paths
         out = {
@@ -123,11 +130,7 @@ def _rollout_checked(s, kernel, force_real_rebuild, n_blocks, m=2):
             "carried": jnp.sum(t0 & t1 & jnp.any(xi0 != 0, axis=-1)),
             "real": real,
         }
-        if native:
-            st = native_block(model, st)
-        else:
-            st = jax.lax.fori_loop(0, model.rebuild_every, lambda k, x: step(model, x), st)
-        return st, out
+        return backend.block(model, st), out
 
     s, out = jax.jit(lambda st: jax.lax.scan(block, st, None, length=n_blocks))(s)
     led = s.ledger
@@ -165,13 +168,14 @@ def test_a_dropped_history_is_caught(agitated, monkeypatch):
     name = "rebuild_native" if kernel == "native" else "rebuild"
     n_blocks = STEPS // 2 if kernel == "native" else 400
     good, _, _ = _rollout_checked(agitated, kernel, True, n_blocks)
-    orig = getattr(_pairs, name)
+    where = _rebuild if kernel == "native" else _pairs
+    orig = getattr(where, name)
 
     def forgetful(ps, *args, **kwargs):
         new, overflow, violated = orig(ps, *args, **kwargs)
         return dataclasses.replace(new, xi=jnp.zeros_like(new.xi)), overflow, violated
 
-    monkeypatch.setattr(_pairs, name, forgetful)
+    monkeypatch.setattr(where, name, forgetful)
     bad, out, _ = _rollout_checked(agitated, kernel, True, n_blocks)
     assert out["xi_changed"].sum() > 100
     assert np.abs(np.asarray(bad.pos) - np.asarray(good.pos)).max() > 1e3 * CEILING["pos"]
@@ -182,17 +186,12 @@ def test_a_dropped_history_is_caught(agitated, monkeypatch):
 # -- the driver end to end: cadences agree to round-off --------------------------------------
 
 def _simulate_with(monkeypatch, kernel, rebuild_every, pos=None):
-    orig = _simulate.build
-
-    def build_k(*args, **kwargs):
-        model, p, info = orig(*args, **kwargs)
-        return dataclasses.replace(model, kernel=kernel), p, info
-
-    monkeypatch.setattr(_simulate, "build", build_k)
+    orig = _simulate.resolve_backend
+    monkeypatch.setattr(_simulate, "resolve_backend", lambda *a, **k: _backend(kernel))
     start = None if pos is None else {"pos": pos, "vel": np.zeros_like(pos)}
     res = simulate(CFG, rebuild_every=rebuild_every, progress=False, chunk_steps=SETTLE_STEPS,
                    log=lambda msg: None, start=start)
-    monkeypatch.setattr(_simulate, "build", orig)
+    monkeypatch.setattr(_simulate, "resolve_backend", orig)
     assert res.summary["reruns"] == {"overflow": 0, "skin": 0}
     assert float(res.state.t) == pytest.approx(STEPS * DT, rel=1e-12)
     return res
@@ -271,13 +270,7 @@ def test_skin_violation_in_a_chunks_last_block_is_rerun(monkeypatch):
     _, pos, _ = build(cfg)
     vel = np.zeros_like(pos)
     vel[:, 0] = 6.0
-    orig = _simulate.build
-
-    def build_k(*args, **kwargs):
-        model, p, info = orig(*args, **kwargs)
-        return dataclasses.replace(model, kernel=kernel), p, info
-
-    monkeypatch.setattr(_simulate, "build", build_k)
+    monkeypatch.setattr(_simulate, "resolve_backend", lambda *a, **k: _backend(kernel))
     msgs = []
     runs = {m: simulate(cfg, rebuild_every=m, progress=False, log=msgs.append,
                         start={"pos": pos, "vel": vel}) for m in (100, 50)}

@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 import gearpd_jax as gp
-from gearpd_jax._excitation import Kinematics
-from gearpd_jax._frame import body_acceleration
+from gearpd_jax.dem.excitation import Kinematics
+from gearpd_jax.dem.frame import body_acceleration
 
 SMALL = dict(diameter_mm=3.0, hole_depth_mm=10.0, duration=0.001, settle=0.001, seed=2,
              excitation="sine")
@@ -67,16 +67,16 @@ def test_body_acceleration_matches_inertial_motion():
 
 def test_particle_count_and_packing():
     # N = round(ψ φ V / v): 3 mm spheres, 15 × 10 mm hole, ψ = φ = 0.6 → 45
-    assert gp.particle_count(3e-3, 0.6, 7.5e-3, 10e-3, 0.6) == round(0.36 * math.pi * 7.5**2 * 10 / (math.pi / 6 * 27))
-    p1 = gp.random_packing(45, 1.5e-3, 7.5e-3, 10e-3, seed=4)
-    p2 = gp.random_packing(45, 1.5e-3, 7.5e-3, 10e-3, seed=4)
+    assert gp.dem.particle_count(3e-3, 0.6, 7.5e-3, 10e-3, 0.6) == round(0.36 * math.pi * 7.5**2 * 10 / (math.pi / 6 * 27))
+    p1 = gp.dem.random_packing(45, 1.5e-3, 7.5e-3, 10e-3, seed=4)
+    p2 = gp.dem.random_packing(45, 1.5e-3, 7.5e-3, 10e-3, seed=4)
     np.testing.assert_array_equal(p1, p2)
     d = np.linalg.norm(p1[:, None] - p1[None], axis=-1) + np.eye(45)
     assert d.min() >= 3e-3
     assert np.hypot(p1[:, 0], p1[:, 1]).max() <= 7.5e-3 - 1.5e-3 + 1e-15
     assert np.abs(p1[:, 2]).max() <= 5e-3 - 1.5e-3 + 1e-15
     with pytest.raises(ValueError, match="fill"):
-        gp.random_packing(500, 1.5e-3, 7.5e-3, 10e-3)
+        gp.dem.random_packing(500, 1.5e-3, 7.5e-3, 10e-3)
 
 
 @pytest.mark.parametrize("kw, name", [
@@ -117,7 +117,7 @@ def test_cli_errors_are_one_line(tmp_path):
 
 
 def test_cli_json_result_object(tmp_path, capsys):
-    from gearpd_jax import cli
+    from gearpd_jax.cli import app as cli
 
     cfgf = tmp_path / "case.toml"
     cfgf.write_text("diameter_mm = 3.0\nhole_depth_mm = 10.0\nduration = 0.0005\nsettle = 0.0005\n"

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import gearpd_jax as gp
-from gearpd_jax._steady import (
+from gearpd_jax.steady import (
     MIN_CYCLES,
     cycle_time,
     per_cycle_series,
@@ -125,13 +125,13 @@ def test_a_whole_revolution_window_is_judged_without_gravitys_swing():
     # a transient under the same swing is still rejected
     decay = swing * (1 + 3 * np.exp(-k / 4))
     assert stationarity(decay, period=24).steady is False
-    from gearpd_jax._steady import revolution_cycles
+    from gearpd_jax.steady import revolution_cycles
     assert revolution_cycles(600.0, 60 / (24 * 600)) == pytest.approx(24)
     assert revolution_cycles(600.0, 1e-3, frame="paper") is None
 
 
 def test_design_path_auto_settle_is_the_pilots_and_its_window_is_tested():
-    from gearpd_jax import _design as D
+    from gearpd_jax.design import objective as D
 
     cfg = {k: v for k, v in FAST.items() if k not in ("diameter_mm", "excitation")}
     spec = D.DesignSpec(rpm=600, excitation="sine", seeds=(0, 1), duration=0.006, config=cfg)
@@ -148,7 +148,7 @@ def test_design_path_auto_settle_is_the_pilots_and_its_window_is_tested():
     fixed = D.evaluate_design(dataclasses.replace(spec, settle=0.0), *x)
     assert fixed.settle_s == 0.0
     # the search's estimates carry the settle their stencil ran (optimize reports it)
-    from gearpd_jax._estimators import estimate_gradient
+    from gearpd_jax.design.estimators import estimate_gradient
     from optimize._cli import _settles
 
     est = estimate_gradient("fd", spec, x, ("diameter",))

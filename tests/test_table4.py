@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 import gearpd_jax as gp
-from gearpd_jax import _table4
-from gearpd_jax._config import SimulationConfig
-from gearpd_jax._contact import ContactGeometry, ContactProps
-from gearpd_jax._forces import _param_values
-from gearpd_jax._packing import densest_count, particle_count
-from gearpd_jax._simulate import build, estimate
+from gearpd_jax.config import SimulationConfig
+from gearpd_jax.dem import table4 as _table4
+from gearpd_jax.dem.contact import ContactGeometry, ContactProps
+from gearpd_jax.dem.forces import param_values
+from gearpd_jax.dem.packing import densest_count, particle_count
+from gearpd_jax.simulation import build, estimate
 
 from .test_cli import _error
 
@@ -35,7 +35,7 @@ def test_table_columns_are_what_the_paper_notes_say():
 def test_the_model_carries_the_tables_row(d_mm):
     cfg = SimulationConfig(diameter_mm=d_mm, law="table4", excitation="none", fill=0.1)
     model, _, _ = build(cfg, n_particles=2)
-    pv = _param_values(model)
+    pv = param_values(model)
     i = int(d_mm) - 1
     for key in ("e_pp", "e_pw"):
         assert float(pv[key]) == pytest.approx(_table4.K_N[i], rel=1e-12)
@@ -165,7 +165,7 @@ def test_design_path_reads_the_table_at_the_traced_diameter_and_counts_by_the_ba
     (differentiable: the slope of the table's segment) and counts by the solid basis."""
     import jax
 
-    from gearpd_jax import _design as D
+    from gearpd_jax.design import objective as D
 
     spec = D.DesignSpec(rpm=600, excitation="sine", seeds=(0,), settle=0.0, duration=1e-4,
                         config={"law": "table4", "fill_basis": "solid", "hole_depth_mm": 10.0})
@@ -173,7 +173,7 @@ def test_design_path_reads_the_table_at_the_traced_diameter_and_counts_by_the_ba
     assert prep.bed_fraction == 1.0
 
     def k_n(d_mm):
-        return _param_values(D.design_model(prep, (d_mm, 0.3, 0.7), 0.0))["e_pp"]
+        return param_values(D.design_model(prep, (d_mm, 0.3, 0.7), 0.0))["e_pp"]
 
     assert float(k_n(4.5)) == pytest.approx(0.5 * (_table4.K_N[3] + _table4.K_N[4]), rel=1e-12)
     slope = (_table4.K_N[4] - _table4.K_N[3]) / 1.0  # per mm
@@ -183,7 +183,7 @@ def test_design_path_reads_the_table_at_the_traced_diameter_and_counts_by_the_ba
 
 
 def test_the_papers_configuration_ships_by_name(tmp_path):
-    from gearpd_jax._config import design_config
+    from gearpd_jax.config import design_config
 
     cfg = SimulationConfig.from_toml("xiao2016-paper")
     assert (cfg.law, cfg.frame, cfg.carrier, cfg.fill_basis, cfg.gear_preset) == (

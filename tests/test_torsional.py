@@ -11,9 +11,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from gearpd_jax import _torsional as tr
-from gearpd_jax._cli_gear import PAPER_600RPM
-from gearpd_jax._gear_excitation import make_gear_excitation
+from gearpd_jax.cli.gear import PAPER_600RPM
+from gearpd_jax.gear import torsional as tr
+from gearpd_jax.gear.excitation import make_gear_excitation
 
 DEG = 180.0 / math.pi
 N = 4001  # one sample count for every solve below, so they share compilations

@@ -4,7 +4,7 @@ import os
 
 import jaxlib
 
-from gearpd_jax import _xla_flags
+from gearpd_jax import xla_flags as _xla_flags
 
 
 def test_flag_appended_once_and_user_flags_kept(monkeypatch):
@@ -32,7 +32,7 @@ def test_opt_out_and_user_choice_respected(monkeypatch):
 def test_cli_compilation_cache_rules(monkeypatch, tmp_path):
     import jax
 
-    from gearpd_jax import cli
+    from gearpd_jax.cli import app as cli
 
     before = jax.config.jax_compilation_cache_dir
     monkeypatch.setenv("GEARPD_NO_CACHE", "1")

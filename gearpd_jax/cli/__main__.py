@@ -1,0 +1,5 @@
+import sys
+
+from gearpd_jax.cli.app import main
+
+sys.exit(main())

@@ -1,0 +1,147 @@
+"""Options shared by the multi-case commands (``simulate``, ``cases``, ``sweep``, ``optimize``).
+
+Parsing only: nothing here imports JAX, so ``--help`` and a refused option stay instant.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+SIM_OPTIONS = [
+    # (flag, config key, type, help)
+    ("--diameter-mm", "diameter_mm", float, "particle diameter, mm (default 3)"),
+    ("--fill", "fill", float, "filling rate ψ in (0, 1]: bulk bed volume / hole volume (default 0.6)"),
+    ("--bed-fraction", "bed_fraction", float, "solid fraction of the bed φ_bed (default 0.6)"),
+    ("--restitution", "restitution", float, "coefficient of restitution e in (0, 1] (default 0.7)"),
+    ("--friction", "friction", float, "sliding friction coefficient μ (default 0.3)"),
+    ("--rolling-friction", "rolling_friction", float,
+     "rolling friction coefficient μ_r, 0 = off (default 0)"),
+    ("--rpm", "rpm", float, "gear speed, rev/min (default 600)"),
+    ("--load-class", "load_class", int, "load class 1–7 of the paper's Table 3 (gear excitation; default 4)"),
+    ("--frame", "frame", str, "full: rotating gravity, centrifugal, Euler, Coriolis; paper: Eq. 1 (default full)"),
+    ("--excitation", "excitation", str,
+     "gear (diffrax gear-mesh model), sine (shaker) or none (constant speed) (default gear)"),
+    ("--preset", "gear_preset", str,
+     "gear model parameters: physical or xiao2016 (calibrated to the paper's Adams runs) (default physical)"),
+    ("--sine-accel", "sine_accel", float, "shaker acceleration amplitude, m/s² (default 200)"),
+    ("--sine-freq", "sine_freq", float, "shaker frequency, Hz (default 240)"),
+    ("--hole-diameter-mm", "hole_diameter_mm", float, "hole diameter, mm (default 15)"),
+    ("--hole-depth-mm", "hole_depth_mm", float, "hole depth between the cover plates, mm (default 30)"),
+    ("--hole-radius-mm", "hole_radius_mm", float, "pitch radius of the hole centre, mm (default 30)"),
+    ("--duration", "duration", float, "measured time after settling, s (default 0.1: one revolution at 600 rpm)"),
+    ("--settle", "settle", None, "auto (default: settle until the dissipation per cycle is "
+     "stationary, see --settle-window and --settle-max) or a settling time, s"),
+    ("--settle-max", "settle_max", float, "cap of the automatic settle, s (default 0.5)"),
+    ("--settle-window", "settle_window", int,
+     "cycles of the excitation the automatic settle tests for stationarity, ≥ 4 (default 24: "
+     "one gear revolution under the mesh excitation)"),
+    ("--youngs-modulus", "youngs_modulus", float, "particle Young's modulus, Pa (default 206e9)"),
+    ("--dt", "dt", float, "time step, s (default: contact time / 20, capped by 0.3 Rayleigh times)"),
+    ("--seed", "seed", int, "seed of the random initial packing (default 0)"),
+    ("--precision", "precision", int, "floating-point bits, 64 or 32 (default 64)"),
+    ("--law", "law", str, "contact law: hertz (Hertz–Mindlin), linear (the paper's Eq. 5, k from "
+     "Eq. 15, damping from e) or table4 (Eq. 5 with the paper's Table 4 coefficients, 1–9 mm) "
+     "(default hertz)"),
+    ("--fill-basis", "fill_basis", str, "how --fill counts spheres: bulk (bulk bed volume, N = ψ "
+     "φ_bed V/v) or solid (the spheres' own volume, N = ψ V/v, capped at the densest packing) "
+     "(default bulk)"),
+    ("--tangential", "tangential", str, "Coulomb cap of the tangential force: trial (spring + "
+     "damping at most μ max(F_n, 0)) or liggghts (as LIGGGHTS: spring at most μ|F_n|, damping "
+     "only while sticking) (default trial)"),
+]
+
+
+MAX_RANGE_VALUES = 10_000  # values one range option may expand to
+MAX_CASES = 1000  # cases a `gearpd cases` or `gearpd sweep` grid runs without --max-cases
+
+
+def parse_range(text: str, name: str) -> list[float]:
+    """``a:b:step`` (inclusive) or ``a,b,c`` → floats; ``ValueError`` naming ``name``."""
+    try:
+        if ":" in text:
+            a, b, s = (float(t) for t in text.split(":"))
+            if not (s > 0 and b >= a and math.isfinite(a) and math.isfinite(b)):
+                raise ValueError
+            n = round((b - a) / s)
+            if n + 1 > MAX_RANGE_VALUES:
+                raise OverflowError(n + 1)
+            return [round(a + k * s, 10) for k in range(n + 1)]
+        vals = [float(t) for t in text.split(",") if t.strip()]
+        if not vals:
+            raise ValueError
+        return vals
+    except OverflowError as e:
+        raise ValueError(f"{name}: {text!r} expands to {e.args[0]:,} values, more than the "
+                         f"{MAX_RANGE_VALUES:,} one range may hold") from None
+    except ValueError:
+        raise ValueError(f"{name}: expected 'start:stop:step' or a comma list, got {text!r}") from None
+
+
+def check_grid_size(count: int, max_cases: int | None) -> None:
+    """``ValueError`` naming ``--max-cases`` when a grid has more cases than it allows."""
+    limit = MAX_CASES if max_cases is None else max_cases
+    if limit < 1:
+        raise ValueError(f"--max-cases: expected a positive integer, got {limit}")
+    if count > limit:
+        raise ValueError(f"--max-cases: the grid has {count:,} cases, more than {limit:,}"
+                         + (f" (the default; pass --max-cases {count} to run them)"
+                            if max_cases is None else ""))
+
+
+def parse_grid(text: str, option: str, variable: str, unit: str = "") -> list[float]:
+    """:func:`parse_range` within the design bounds of ``variable``; ``ValueError`` naming
+    ``option``."""
+    from gearpd_jax.design.objective import BOUNDS
+
+    vals = parse_range(text, option)
+    lo, hi = BOUNDS[variable]
+    for v in vals:
+        if not (math.isfinite(v) and lo <= v <= hi):
+            raise ValueError(f"{option}: {v!r} is outside the {variable} bounds [{lo}, {hi}]{unit} "
+                             f"(in {text!r})")
+    return vals
+
+
+def add_target_arguments(p, what: str) -> None:
+    """``--target-stderr REL`` and ``--max-seeds N`` (``cases``, ``sweep``, ``optimize``);
+    ``what`` says what each command does to meet the target."""
+    p.add_argument("--target-stderr", type=float, default=None, metavar="REL",
+                   help=f"{what}, up to --max-seeds, until the standard error of its mean "
+                        "dissipation per cycle is below REL × the mean, e.g. 0.1 (default: --seeds "
+                        "only)")
+    p.add_argument("--max-seeds", type=int, default=32,
+                   help="the largest ensemble --target-stderr grows to (default 32)")
+
+
+def add_model_arguments(p: argparse.ArgumentParser) -> None:
+    """``--config``, ``--law`` and ``--fill-basis`` (the model choices of ``gearpd simulate``)."""
+    p.add_argument("--config", metavar="FILE.toml", default=None,
+                   help="model keys from a TOML file as gearpd simulate reads it, or a shipped "
+                   "configuration by name (xiao2016-paper: the paper's model); the design "
+                   "variables and operating point come from this command's options")
+    p.add_argument("--law", default=None, choices=("hertz", "linear", "table4"),
+                   help="contact law: hertz (Hertz–Mindlin), linear (the paper's Eq. 5, damping "
+                   "from e) or table4 (the paper's Table 4 coefficients) (default hertz)")
+    p.add_argument("--fill-basis", default=None, choices=("bulk", "solid"),
+                   help="how --fill counts spheres: bulk (N = ψ φ_bed V/v) or solid (N = ψ V/v, "
+                   "capped at the densest packing) (default bulk)")
+
+
+def model_config(args) -> dict:
+    """The SimulationConfig fields of ``--config`` (its model keys) and of the options
+    ``add_model_arguments`` set (those given, overriding the file)."""
+    from gearpd_jax.config import design_config
+
+    cfg = {}
+    if getattr(args, "config", None):
+        try:
+            cfg = design_config(args.config)
+        except ValueError as e:
+            raise ValueError(f"--config: {e}") from None
+    return cfg | {k: getattr(args, k) for k in ("law", "fill_basis") if getattr(args, k, None) is not None}
+
+
+def default_excitation() -> str:
+    """The gear-mesh excitation (part of the package), as in ``gearpd simulate``."""
+    return "gear"

@@ -1,0 +1,357 @@
+"""Gradient estimators of the ensemble design objective, selectable by name.
+
+All return a :class:`GradientEstimate` of the ensemble-mean dissipation per mesh cycle (J per
+cycle) with respect to the varied design variables in their physical units (``diameter`` in mm,
+``fill``, ``restitution``, ``friction``), with a standard error where the estimator has one and its
+cost in simulation-equivalents (one ensemble forward evaluation of one design = 1; autodiff and
+windowed costs are measured wall-clock ratios).
+
+* ``reverse`` / ``forward`` — exact pathwise derivative of the whole rollout (reverse mode with
+  block checkpointing, or forward-mode ``jvp``; forward mode and ``windowed`` run the native
+  kernel's C++ dual-number block, ``resolve_backend(model, tangent="native")``: the value and every varied
+  variable's derivative in one pass, ~1.5 forward runs for one variable, ~2 for three).
+  Exact for the simulated rollout, and *useful only on short horizons* (about 1 ms of dense-bed
+  contact dynamics; beyond that the tangent of the chaotic bed grows exponentially, docs/design.md).
+  The tool for calibrating contact parameters on impacts.
+* ``fd`` — central finite differences of the ensemble mean with common random packings (the same
+  seeds and initial positions on both sides, one slot set for the stencil); the standard error is
+  that of the per-seed paired differences. Unbiased up to O(h²) for the ensemble-mean objective at
+  any horizon; costs 2 evaluations per variable. Where ``x ± h`` would leave the design bounds
+  (an iterate on or within ``h`` of a bound) that variable's stencil is one-sided with the same
+  ``h``: forward ``(f(x+h) - f(x))/h`` at a lower bound, backward at an upper bound (O(h) bias,
+  1 evaluation instead of 2); :attr:`GradientEstimate.stencil` names the kind per variable.
+* ``spsa`` — simultaneous perturbation with Rademacher directions in value-scaled coordinates and
+  common random packings: 2 evaluations per direction whatever the number of variables; the
+  standard error is over directions (and includes the cross-talk between variables). If a varied
+  variable is within ``c`` of a bound, its component of every direction points into the box and
+  every direction is a one-sided difference against ``f(x)`` (1 evaluation per direction);
+  ``stencil`` says ``forward``/``backward`` for the bounded variables and ``one-sided`` for the
+  others (their components stay random; the bounded ones' fixed signs no longer average their
+  cross-talk out).
+* ``windowed`` — windowed differentiation: the primal trajectory is run to K window starts; from
+  each (held constant, ``stop_gradient``) the forward-mode derivative of the dissipation over a short
+  window of W blocks is taken, averaged over windows and members, and scaled to the measurement
+  window. Short windows keep the tangent bounded; the price is a bias: it ignores how the design
+  changes the state the windows start from (the bed's statistical steady state).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from gearpd_jax.design.objective import (
+    BOUNDS,
+    INDEX,
+    DesignSpec,
+    Prepared,
+    check_bad,
+    design_model,
+    ensemble_dissipation,
+    jitted_ensemble,
+    measure_member,
+    per_cycle,
+    prepare,
+    run_stencil,
+    settle_member,
+)
+from gearpd_jax.rollout import resolve_backend
+
+ESTIMATORS = ("fd", "spsa", "windowed", "forward", "reverse")
+# Relative FD / SPSA step. Measured (benchmarks/gradient_ensembles.py, 32 packings, 4 mm, ~28
+# spheres): the ensemble-mean objective is rough below ~5 % steps (steps of 0.5, 1 and 2 % give
+# slopes that differ by more than their standard errors), and 5 % has a 3× smaller per-seed
+# spread than 1 % at the same cost; see docs/design.md "Estimator bias and variance".
+DEFAULT_STEP_REL = 0.05
+
+
+class GradientEstimate(NamedTuple):
+    """``value`` (J per cycle), ``grad`` and ``stderr`` (k,) per varied variable in physical
+    units, ``cost`` in simulation-equivalents, ``estimator`` its name, ``vary`` the names;
+    ``stencil`` (k,) the finite-difference kind per variable (``central``, ``forward``,
+    ``backward``, ``one-sided``; empty for the autodiff / windowed estimators) and
+    ``value_stderr`` the standard error of ``value`` over the ensemble (NaN where not known);
+    ``samples`` (S, k) the per-member gradients whose mean ``grad`` is (``fd``, ``windowed``:
+    one row per packing seed; ``None`` for the others) — for bootstrap or sub-ensemble studies;
+    ``settle_s`` the settle the ensemble ran, s (``"auto"`` resolved by the stencil's pilot)."""
+
+    value: float
+    grad: np.ndarray
+    stderr: np.ndarray
+    cost: float
+    estimator: str
+    vary: tuple
+    stencil: tuple = ()
+    value_stderr: float = float("nan")
+    samples: np.ndarray | None = None
+    settle_s: float = float("nan")
+
+
+def _design_tuple(x):
+    return tuple(float(v) for v in x)
+
+
+def _check_vary(vary, x):
+    for v in vary:
+        if v not in INDEX:
+            raise ValueError(f"vary: unknown design variable {v!r}; expected {tuple(INDEX)}")
+        if INDEX[v] >= len(x):
+            raise ValueError(f"vary: {v!r} needs the design to include it (friction as a 4th entry)")
+
+
+def _scale(name):
+    lo, hi = BOUNDS[name]
+    return hi - lo
+
+
+# -- the mean objective as a JAX function (for autodiff) --------------------------------------
+
+def mean_objective(prep: Prepared, x, checkpoint: bool = True):
+    """Ensemble-mean dissipation per mesh cycle of design ``x`` (pure, differentiable)."""
+    tot, bad, _ = ensemble_dissipation(prep, x, checkpoint)
+    return per_cycle(prep, jnp.mean(tot)), (tot, jnp.max(bad))
+
+
+_FWD_TIME: dict = {}
+
+
+def _forward_time(prep: Prepared, x):
+    """Wall time of one compiled ensemble forward evaluation (cached per structure)."""
+    fn = jitted_ensemble(prep)
+    key = id(fn)
+    if key not in _FWD_TIME:
+        jax.block_until_ready(fn(prep, x))
+        t0 = time.perf_counter()
+        jax.block_until_ready(fn(prep, x))
+        _FWD_TIME[key] = time.perf_counter() - t0
+    return _FWD_TIME[key]
+
+
+def _forward_mode(prep: Prepared) -> Prepared:
+    """The same set-up with native tangents (the C++ dual-number block; forward mode only)."""
+    return prep._replace(backend=resolve_backend(prep.model, tangent="native"))
+
+
+def _autodiff(spec, x, vary, mode, prep=None):
+    x = jnp.asarray(x, float)
+    prep = prep if prep is not None else prepare(spec, [_design_tuple(x)])
+    idx = jnp.asarray([INDEX[v] for v in vary])
+    fprep = prep if mode == "reverse" else _forward_mode(prep)
+
+    def f(xv):
+        return mean_objective(fprep, x.at[idx].set(xv))
+
+    xv = x[idx]
+    if mode == "reverse":
+        fn = eqx.filter_jit(jax.value_and_grad(f, has_aux=True))
+    else:
+        def fwd(xv):  # value and every direction from one pass (the primal is not batched)
+            basis = jnp.eye(xv.shape[0], dtype=xv.dtype)
+            out, jac, aux = jax.vmap(lambda t: jax.jvp(f, (xv,), (t,), has_aux=True),
+                                     out_axes=(None, 0, None))(basis)
+            return (out, aux), jac
+        fn = eqx.filter_jit(fwd)
+
+    def run():
+        return fn(xv)
+
+    jax.block_until_ready(run())  # compile
+    t0 = time.perf_counter()
+    (val, (_, bad)), g = jax.block_until_ready(run())
+    elapsed = time.perf_counter() - t0
+    check_bad(bad, f"{mode} gradient")
+    cost = elapsed / _forward_time(prep, x)
+    return GradientEstimate(float(val), np.asarray(g), np.full(len(vary), np.nan), cost, mode, tuple(vary),
+                            settle_s=prep.settle_s)
+
+
+def _stencil_eval(spec, designs, n_slots=None):
+    """Per-seed totals (P, S) of a stencil of designs with one slot set and common packings."""
+    prep, out = run_stencil(spec, designs, n_slots=n_slots, what="finite-difference stencil")
+    return prep, np.stack(out)
+
+
+def _side(x, h, name):
+    """``central`` if ``x ± h`` stays in the bounds of ``name``, else the one side that does."""
+    lo, hi = BOUNDS[name]
+    down, up = x - h >= lo, x + h <= hi
+    if down and up:
+        return "central"
+    if up:
+        return "forward"
+    if down:
+        return "backward"
+    raise ValueError(f"{name}: the finite-difference step {h:.3g} exceeds the bounds [{lo}, {hi}] "
+                     f"on both sides of {x}")
+
+
+def _se_mean(a):
+    a = np.asarray(a, float)
+    return float(a.std(ddof=1) / math.sqrt(len(a))) if len(a) > 1 else float("nan")
+
+
+def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL):
+    x = _design_tuple(x)
+    designs = [x]
+    plan = []  # (h, kind, index of the + design or None, index of the - design or None)
+    for v in vary:
+        k = INDEX[v]
+        h = h_rel * abs(x[k])
+        kind = _side(x[k], h, v)
+        idx = []
+        for sgn, ok in ((1, kind != "backward"), (-1, kind != "forward")):
+            if ok:
+                d = list(x)
+                d[k] = x[k] + sgn * h
+                designs.append(tuple(d))
+                idx.append(len(designs) - 1)
+            else:
+                idx.append(None)
+        plan.append((h, kind, idx[0], idx[1]))
+    prep, tot = _stencil_eval(spec, designs)
+    tot = np.asarray(per_cycle(prep, tot))
+    g, se, per_seed = [], [], []
+    for h, kind, ip, im in plan:
+        plus = tot[ip] if ip is not None else tot[0]
+        minus = tot[im] if im is not None else tot[0]
+        diff = (plus - minus) / (h if kind != "central" else 2 * h)
+        g.append(diff.mean())
+        se.append(_se_mean(diff))
+        per_seed.append(diff)
+    return GradientEstimate(float(tot[0].mean()), np.asarray(g), np.asarray(se),
+                            float(len(designs)), "fd", tuple(vary),
+                            tuple(p[1] for p in plan), _se_mean(tot[0]), np.stack(per_seed, axis=1),
+                            prep.settle_s)
+
+
+def _spsa(spec, x, vary, c_rel=DEFAULT_STEP_REL, directions=4, seed=0):
+    x = _design_tuple(x)
+    rng = np.random.default_rng(seed)
+    scale = np.asarray([abs(x[INDEX[v]]) for v in vary])
+    deltas = rng.choice([-1.0, 1.0], size=(directions, len(vary)))
+    sides = [_side(x[INDEX[v]], c_rel * scale[i], v) for i, v in enumerate(vary)]
+    one_sided = any(s != "central" for s in sides)
+    if one_sided:  # components of bounded variables point into the box; + side only
+        for i, s in enumerate(sides):
+            if s != "central":
+                deltas[:, i] = 1.0 if s == "forward" else -1.0
+    designs = [x]
+    for dlt in deltas:
+        for sgn in ((1,) if one_sided else (1, -1)):
+            d = list(x)
+            for i, v in enumerate(vary):
+                d[INDEX[v]] = x[INDEX[v]] + sgn * c_rel * scale[i] * dlt[i]
+            designs.append(tuple(d))
+    prep, tot = _stencil_eval(spec, designs)
+    seeds_tot = np.asarray(per_cycle(prep, tot))
+    tot = seeds_tot.mean(axis=1)  # ensemble means, common packings
+    samples = []
+    for j, dlt in enumerate(deltas):
+        if one_sided:
+            dd = (tot[1 + j] - tot[0]) / c_rel
+        else:
+            dd = (tot[1 + 2 * j] - tot[2 + 2 * j]) / (2 * c_rel)
+        samples.append(dd / (dlt * scale))  # Rademacher: 1/Δ = Δ
+    samples = np.asarray(samples)
+    se = samples.std(axis=0, ddof=1) / math.sqrt(directions) if directions > 1 else np.full(len(vary), np.nan)
+    stencil = tuple(s if s != "central" else ("one-sided" if one_sided else "central") for s in sides)
+    return GradientEstimate(float(tot[0]), samples.mean(axis=0), se, float(len(designs)), "spsa",
+                            tuple(vary), stencil, _se_mean(seeds_tot[0]), settle_s=prep.settle_s)
+
+
+def settled_states(prep: Prepared, x):
+    """Settled states of every member (S, H, …) of design ``x`` (pure; no checkpointing)."""
+    def one(pos, a):
+        return settle_member(prep, design_model(prep, x, a), pos, False)
+    return jax.vmap(jax.vmap(one, in_axes=(None, 0)), in_axes=(0, None))(prep.pos, prep.angles)
+
+
+def advance_states(prep: Prepared, x, states, blocks: int):
+    """Advance member states (S, H, …) by ``blocks``; returns (states, MemberResult (S, H))."""
+    def one(s, a):
+        return measure_member(design_model(prep, x, a), s, blocks, False, prep.backend)
+    return jax.vmap(jax.vmap(one, in_axes=(0, 0)), in_axes=(0, None))(states, prep.angles)
+
+
+def window_objective(prep: Prepared, x, states, blocks: int, checkpoint: bool = True):
+    """Dissipation (S,) summed over holes over ``blocks`` blocks from the member ``states`` held
+    fixed (``stop_gradient``): the short-horizon function the pathwise derivative is exact for."""
+    def one(s, a):
+        s = jax.lax.stop_gradient(s)
+        end = measure_member(design_model(prep, x, a), s, blocks, checkpoint, prep.backend)[1].dissipated
+        return end - s.ledger.dissipated
+    tot = jax.vmap(jax.vmap(one, in_axes=(0, 0)), in_axes=(0, None))(states, prep.angles)
+    return jnp.sum(tot, axis=1)
+
+
+def _windowed(spec, x, vary, window_blocks=10, windows=4, prep=None):
+    x = jnp.asarray(x, float)
+    prep = prep if prep is not None else prepare(spec, [_design_tuple(x)])
+    idx = jnp.asarray([INDEX[v] for v in vary])
+    span = prep.meas_blocks // windows
+    if span < window_blocks:
+        raise ValueError(f"window_blocks: {window_blocks} blocks × {windows} windows exceed the "
+                         f"{prep.meas_blocks}-block measurement window")
+    settled = eqx.filter_jit(settled_states)
+    advance = eqx.filter_jit(advance_states)
+
+    fprep = _forward_mode(prep)
+
+    @eqx.filter_jit
+    def window_grad(x, states):
+        return jax.jacfwd(lambda xv: window_objective(fprep, x.at[idx].set(xv), states,
+                                                      window_blocks, False))(x[idx])  # (S, k)
+
+    s0 = settled(prep, x)
+    jax.block_until_ready(window_grad(x, s0))  # compile
+    jax.block_until_ready(advance(prep, x, s0, span))
+    t0 = time.perf_counter()
+    states = settled(prep, x)
+    per_window = []
+    for _ in range(windows):
+        per_window.append(np.asarray(window_grad(x, states)))
+        states, res = advance(prep, x, states, span)
+        check_bad(res.bad, "windowed gradient")
+    total = np.asarray(res.dissipated).sum(axis=1)  # the ledger accumulates since settling
+    elapsed = time.perf_counter() - t0
+    scale = prep.meas_blocks / window_blocks
+    g_seed = per_cycle(prep, np.mean(per_window, axis=0) * scale)  # (S, k)
+    # measured over windows·span blocks; rescaled to the full window
+    value = float(per_cycle(prep, total.mean() * prep.meas_blocks / (windows * span)))
+    n = g_seed.shape[0]
+    se = g_seed.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.full(len(vary), np.nan)
+    cost = elapsed / _forward_time(prep, x)
+    return GradientEstimate(value, g_seed.mean(axis=0), se, cost, "windowed", tuple(vary),
+                            samples=np.asarray(g_seed), settle_s=prep.settle_s)
+
+
+def estimate_gradient(name: str, spec: DesignSpec, x, vary=("diameter",), **options) -> GradientEstimate:
+    """Gradient of the ensemble-mean dissipation per cycle at design ``x = (d_mm, fill, e[, mu])``.
+
+    Args:
+        name: one of :data:`ESTIMATORS`.
+        spec: operating point and ensemble.
+        x: the design (physical units).
+        vary: names of the variables to differentiate.
+        options: estimator options — ``fd``: ``h_rel`` (step relative to the value, default
+            :data:`DEFAULT_STEP_REL` = 0.05; one-sided at a bound); ``spsa``: ``c_rel`` (relative,
+            0.05), ``directions``, ``seed``; ``windowed``: ``window_blocks``, ``windows``;
+            ``forward``/``reverse``: none.
+    """
+    if name not in ESTIMATORS:
+        raise ValueError(f"estimator: unknown estimator {name!r}; expected one of {ESTIMATORS}")
+    vary = tuple(vary)
+    _check_vary(vary, x)
+    if name == "fd":
+        return _fd(spec, x, vary, **options)
+    if name == "spsa":
+        return _spsa(spec, x, vary, **options)
+    if name == "windowed":
+        return _windowed(spec, x, vary, **options)
+    return _autodiff(spec, x, vary, name, **options)

@@ -1,0 +1,641 @@
+"""The design relaxation and the design objective.
+
+Design variables (physical units of the CLI): particle diameter ``d`` (mm), filling rate ``ψ``,
+restitution ``e`` and, optionally, sliding friction ``μ``. Bounds (:data:`BOUNDS`) are handled by
+the logistic transform ``x = lo + (hi - lo) σ(u)``, ``u ∈ ℝ`` (:func:`to_physical`,
+:func:`to_unconstrained`): the optimiser works on ``u``, every ``u`` is a feasible design.
+
+Occupancy relaxation (why: N(d, ψ) is an integer, so the plain objective is piecewise constant in
+``ψ`` and jumps in ``d``). The continuous particle count
+
+.. math::  n(d, ψ) = ψ\\,φ_{bed}\\,V_{hole} / (π d^3 / 6)
+
+fills ``n_slots ≥ ⌊n⌋ + 1`` fixed slots with weights ``w_k = clip(n − k, 0, 1)`` (k = 0, 1, …):
+⌊n⌋ whole particles, one partial slot of weight ``n − ⌊n⌋`` and zero-weight slots. The weights
+scale a slot's mass, inertia and contact forces (the rule of :attr:`gearpd_jax.Model.occupancy`).
+Properties and limits:
+
+* exact at integer n: weights in {0, 1}, and a zero-weight slot has no effect on the whole
+  particles and no share in any energy; the initial packing is *nested* (the first k slots of a
+  packing with more slots are the k-particle packing, :func:`nested_packing`), so the objective
+  at integer n equals the unrelaxed k-particle run with the same seed (tested);
+* continuous in (d, ψ) and differentiable almost everywhere (the weights are piecewise linear in
+  n, so ``dE/dd`` contains ``∂E/∂n · dn/dd``, the change in particle count);
+* between integers the partial slot is a sphere of the full size with a fraction of the mass and
+  of the contact forces — not a physical particle; zero-weight slots move (pushed by whole
+  particles and walls) and pass through each other;
+* the initial positions are constants of the design (generated at the largest radius of a
+  finite-difference stencil so that no stencil point starts overlapped): gradients are at a fixed
+  initial packing, and the settling phase removes the packing's memory in the ensemble mean.
+
+Objective: energy dissipated in the particles over a measurement window after settling, per mesh
+cycle (60 / (24 rpm) s) and in total, for one hole or the gear's holes at angles ``2π k / holes``
+(gravity's phase differs), summed over holes and averaged over an ensemble of packings (seeds);
+members are evaluated as one ``vmap`` (see :func:`member_dissipation`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import sys
+from typing import Any, NamedTuple
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from gearpd_jax.config import SimulationConfig
+from gearpd_jax.dem import pairs as _pairs
+from gearpd_jax.dem.integrate import shifted
+from gearpd_jax.dem.packing import _fcc_sites, random_packing
+from gearpd_jax.gear.paper import mesh_period
+from gearpd_jax.rollout import initial_state, resolve_backend, run_blocks
+from gearpd_jax.simulation import MAX_REBUILD_EVERY, allocate_pairs, build, simulate
+from gearpd_jax.steady import cycle_time, per_cycle_series, revolution_cycles, stationarity
+
+#: Bounds of the design variables (physical units: mm, -, -, -).
+BOUNDS = {
+    "diameter": (1.0, 9.0),
+    "fill": (0.2, 0.95),
+    "restitution": (0.3, 0.95),
+    "friction": (0.0, 1.0),
+}
+VARIABLES = tuple(BOUNDS)
+#: Position of each design variable in a design point x = (d_mm, fill, e[, mu]).
+INDEX = {name: k for k, name in enumerate(VARIABLES)}
+
+
+def to_physical(u, name):
+    """Unconstrained ``u`` → bounded design value (logistic transform)."""
+    lo, hi = BOUNDS[name]
+    return lo + (hi - lo) * jax.nn.sigmoid(u)
+
+
+def to_unconstrained(x, name):
+    """Bounded design value → ``u`` (inverse logistic); ``x`` strictly inside the bounds."""
+    lo, hi = BOUNDS[name]
+    x = jnp.asarray(x, float)
+    if not bool(jnp.all((x > lo) & (x < hi))):
+        raise ValueError(f"{name}: {x} must lie strictly inside the bounds ({lo}, {hi})")
+    p = (x - lo) / (hi - lo)
+    return jnp.log(p) - jnp.log1p(-p)
+
+
+def validate_design(diameter_mm, fill, restitution, friction=None):
+    """``ValueError`` naming the first design variable outside its bounds."""
+    for name, v in (("diameter", diameter_mm), ("fill", fill), ("restitution", restitution),
+                    ("friction", friction)):
+        if v is None:
+            continue
+        lo, hi = BOUNDS[name]
+        if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
+            raise ValueError(f"{name}: {v!r} is outside the design bounds [{lo}, {hi}]")
+
+
+def continuous_count(diameter_m, fill, hole_radius, hole_depth, bed_fraction=0.6):
+    """n(d, ψ) = ψ φ_bed π R² L / (π d³ / 6) (differentiable, not rounded)."""
+    return fill * bed_fraction * hole_radius**2 * hole_depth * 6.0 / diameter_m**3
+
+
+def slot_weights(n_cont, n_slots: int):
+    """Occupancy weights (n_slots,): ``clip(n − k, 0, 1)``; whole slots first."""
+    k = jnp.arange(n_slots, dtype=jnp.result_type(n_cont, float))
+    return jnp.clip(n_cont - k, 0.0, 1.0)
+
+
+def slots_for(n_cont: float) -> int:
+    """Slots needed for a continuous count: ⌊n⌋ + 1 (the partial slot; at integer n a zero slot)."""
+    return math.floor(n_cont + 1e-12) + 1
+
+
+def nested_packing(n: int, radius: float, hole_radius: float, hole_depth: float, seed: int = 0,
+                   gap: float = 0.02) -> np.ndarray:
+    """Random non-overlapping positions (n, 3) whose first k rows do not depend on n.
+
+    A random permutation of the sites of the richest of 16 randomly shifted FCC lattices
+    (jittered inside the gap), so packings with different slot counts share their leading slots.
+    When the lattice has fewer than n sites: random sequential addition (also nested), and when
+    that jams, :func:`gearpd_jax.random_packing` (not nested)."""
+    rng = np.random.default_rng(seed)
+    spacing = 2 * radius * (1 + gap)
+    # The richest of 16 random lattice shifts (the choice does not depend on n: nested).
+    shifts = rng.uniform(-0.5, 0.5, (16, 3)) * spacing
+    sites = max((_fcc_sites(radius, hole_radius, hole_depth / 2, spacing, sh) for sh in shifts), key=len)
+    if len(sites) < n:
+        pts = _rsa(n, radius * (1 + gap), radius, hole_radius, hole_depth, rng)
+        if pts is not None:
+            return pts
+        return random_packing(n, radius, hole_radius, hole_depth, seed=seed, gap=gap)
+    order = rng.permutation(len(sites))
+    jit = rng.uniform(-1.0, 1.0, (len(sites), 3)) * (0.45 * gap * radius)
+    pts = (sites[order] + jit[order])[:n]
+    rho = np.hypot(pts[:, 0], pts[:, 1])
+    lim = hole_radius - radius
+    pts[:, :2] *= np.where(rho > lim, lim / np.maximum(rho, 1e-300), 1.0)[:, None]
+    pts[:, 2] = np.clip(pts[:, 2], -(hole_depth / 2 - radius), hole_depth / 2 - radius)
+    return pts
+
+
+def _rsa(n, r_excl, radius, hole_radius, hole_depth, rng, candidates=200_000):
+    """Random sequential addition (nested by construction: candidates are drawn one by one
+    from one stream, so the first k accepted do not depend on n); None if it jams."""
+    rmax, zmax = hole_radius - radius, hole_depth / 2 - radius
+    if rmax < 0 or zmax < 0:
+        return None
+    acc = np.empty((n, 3))
+    k = 0
+    batch = 4096
+    drawn = 0
+    while k < n and drawn < candidates:
+        rr = rmax * np.sqrt(rng.uniform(size=batch))
+        ph = rng.uniform(0, 2 * np.pi, batch)
+        cand = np.stack([rr * np.cos(ph), rr * np.sin(ph), rng.uniform(-zmax, zmax, batch)], 1)
+        drawn += batch
+        # Candidates too close to a point accepted before this batch are rejected in one
+        # vectorised test; the survivors are then checked in order against the points accepted
+        # within the batch (the same acceptances as a one-by-one loop).
+        if k:
+            d2 = np.min(np.sum((cand[:, None, :] - acc[None, :k]) ** 2, axis=-1), axis=1)
+            cand = cand[d2 >= (2 * r_excl) ** 2]
+        k0 = k
+        for c in cand:
+            if k == k0 or np.min(np.sum((acc[k0:k] - c) ** 2, axis=1)) >= (2 * r_excl) ** 2:
+                acc[k] = c
+                k += 1
+                if k == n:
+                    break
+    return acc if k == n else None
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignSpec:
+    """Operating point and ensemble of a design evaluation.
+
+    Attributes:
+        rpm, load_class: speed and the paper's load class.
+        excitation: ``gear`` (the mesh model), ``sine`` or ``none`` (see SimulationConfig).
+        holes: 1 (the hole at ``hole_angle_deg``) or the number of holes on the gear (8 in the
+            paper), at angles ``hole_angle + 2π k / holes``; their dissipations are summed.
+        seeds: initial packings of the ensemble (common to every design: common random numbers).
+        settle: ``"auto"`` (default) or a settling time, s. ``"auto"`` is resolved per stencil
+            (or speed batch) by :func:`pilot_settle`: one ``simulate`` of the centre design
+            with the first seed and ``settle="auto"``, times :data:`PILOT_MARGIN`, shared by
+            every design and seed of the stencil (one compiled settle, common random numbers).
+        duration: measurement window, s.
+        config: other SimulationConfig fields (hole size, friction, dt, law, …) as a dict.
+    """
+
+    rpm: float = 600.0
+    load_class: int = 4
+    excitation: str = "gear"
+    holes: int = 1
+    seeds: tuple = (0, 1, 2, 3)
+    settle: float | str = "auto"
+    duration: float = 0.01
+    config: dict = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        if not isinstance(self.holes, int) or self.holes < 1:
+            raise ValueError(f"holes: expected a positive integer, got {self.holes!r}")
+        if len(self.seeds) < 1:
+            raise ValueError("seeds: need at least one seed")
+        self.base_config(3.0, 0.6, 0.7)  # validates the rest
+
+    def base_config(self, diameter_mm, fill, restitution, friction=None) -> SimulationConfig:
+        kw = dict(self.config)
+        if friction is not None:
+            kw["friction"] = friction
+        return SimulationConfig(diameter_mm=float(diameter_mm), fill=float(fill),
+                                restitution=float(restitution), rpm=float(self.rpm),
+                                load_class=int(self.load_class), excitation=self.excitation,
+                                settle=self.settle if isinstance(self.settle, str)
+                                else float(self.settle), duration=float(self.duration), **kw)
+
+    @property
+    def mesh_period(self) -> float:
+        period = mesh_period(self.rpm)
+        return float("nan") if period is None else period
+
+
+#: The design path's settle is the pilot's automatic settle times this factor (other seeds and
+#: the stencil's other designs may settle a little later than the pilot).
+PILOT_MARGIN = 1.25
+
+
+@functools.lru_cache(maxsize=256)
+def _pilot(cfg: SimulationConfig) -> tuple[float, bool]:
+    msgs: list[str] = []
+    res = simulate(cfg.replace(duration=cycle_time(cfg.rpm, cfg.excitation, cfg.sine_freq)),
+                   progress=False, log=msgs.append)
+    return float(res.summary["settle_s"]), bool(res.summary["settle_capped"])
+
+
+def pilot_settle(spec: DesignSpec, design, log=None) -> float:
+    """The fixed settle (s) that ``spec.settle="auto"`` stands for at ``design``: the automatic
+    settle of one ``simulate`` run (the first seed's random packing, one hole at the spec's hole
+    angle) times :data:`PILOT_MARGIN`. A numeric ``spec.settle`` is returned as is. Cached per
+    configuration for the session; a capped pilot is reported on ``log``."""
+    if not isinstance(spec.settle, str):
+        return float(spec.settle)
+    cfg = spec.base_config(*design).replace(seed=int(spec.seeds[0]), carrier=False)
+    t, capped = _pilot(cfg)
+    if capped:
+        (log or (lambda m: print(f"gearpd: {m}", file=sys.stderr)))(
+            f"the settle pilot at {design[0]:g} mm, {spec.rpm:g} rpm reached settle_max = "
+            f"{cfg.settle_max:g} s without a stationary window; using it")
+    return PILOT_MARGIN * t
+
+
+class Prepared(NamedTuple):
+    """Host-side set-up shared by every design of a stencil (same shapes, one compilation).
+
+    ``model``: template Model (statics, dt, excitation) with ``n_slots`` slots; ``pos``:
+    packings (S, n_slots, 3); ``angles`` (H,) hole angles; ``pairs``: pair-list template;
+    ``settle_blocks``, ``meas_blocks``: block counts; ``hole_radius``, ``hole_depth``,
+    ``bed_fraction``: for the continuous count; ``n_cap``: the count cap (the number of
+    spheres the packing generator places, ``inf`` when the designs' counts fit); ``settle_s``:
+    the settle the blocks stand for, s (``"auto"`` resolved); ``cycle_s`` and
+    ``revolution_cycles``: the excitation's cycle and the gravity swing's period in cycles for
+    the window's stationarity test (:func:`window_stationarity`); ``backend``: the engine the
+    members run on (:func:`gearpd_jax.rollout.resolve_backend`)."""
+
+    model: Any
+    pos: jnp.ndarray
+    angles: jnp.ndarray
+    pairs: Any
+    settle_blocks: int
+    meas_blocks: int
+    hole_radius: float
+    hole_depth: float
+    bed_fraction: float
+    mesh_period: float
+    measured_time: float
+    n_cap: float = math.inf
+    settle_s: float = math.nan
+    cycle_s: float = math.nan
+    revolution_cycles: float | None = None
+    backend: Any = None  # the rollout's Backend (None: resolve_backend(model))
+
+
+@functools.lru_cache(maxsize=64)
+def _packings(n_slots: int, r_pack: float, hole_r: float, depth: float, seeds: tuple,
+              explicit: bool):
+    """Nested packings (S, n, 3) for ``seeds`` and the cap (``inf`` if not capped).
+
+    The count rule: when the generator (:func:`nested_packing` and its fallbacks) cannot place
+    ``n_slots`` spheres for every seed, the slots are capped at the largest smaller count it
+    places for every seed (unless the slot count was asked for explicitly: then the
+    generator's ``ValueError`` naming ``fill``)."""
+    try:
+        pos = np.stack([nested_packing(n_slots, r_pack, hole_r, depth, seed=s) for s in seeds])
+        return _frozen(pos), math.inf
+    except ValueError:
+        if explicit:
+            raise
+    for n in range(n_slots - 1, 0, -1):
+        try:
+            pos = np.stack([nested_packing(n, r_pack, hole_r, depth, seed=s) for s in seeds])
+        except ValueError:
+            continue
+        return _frozen(pos), float(n)
+    raise ValueError(f"diameter: a sphere of {2e3 * r_pack:.3g} mm does not fit in the hole "
+                     f"({2e3 * hole_r:.3g} mm × {1e3 * depth:.3g} mm)")
+
+
+def _frozen(a):
+    a.setflags(write=False)
+    return a
+
+
+def _template_model(cfg: SimulationConfig, n_slots: int, table_dt: float | None):
+    """The Model of ``cfg`` with ``n_slots`` slots (no packing is generated here; the gear's
+    kinematics table on a ``table_dt`` grid when given, so tables of several speeds stack)."""
+    gear_table = cfg.excitation == "gear" and table_dt is not None
+    model, _, _ = build(cfg.replace(excitation="none") if gear_table else cfg, n_particles=1)
+    dtype = model.radius.dtype
+    model = eqx.tree_at(lambda mm: mm.radius, model, jnp.full((n_slots,), model.radius[0], dtype))
+    if gear_table:
+        from gearpd_jax.gear.excitation import make_gear_excitation  # diffrax only when used
+
+        # Blocks round the settle and the window up: cover two blocks more at the longest
+        # cadence build() picks, so no step sees the table's held end values.
+        t_end = float(cfg.settle) + cfg.duration + 2 * MAX_REBUILD_EVERY * float(model.dt)
+        exc = make_gear_excitation(cfg.rpm, cfg.load_class, t_end,
+                                   preset=cfg.gear_preset, pitch_radius=cfg.hole_radius_mm * 1e-3,
+                                   hole_diameter=cfg.hole_diameter_mm * 1e-3,
+                                   hole_depth=cfg.hole_depth_mm * 1e-3,
+                                   dt=float(table_dt))  # type: ignore[arg-type]  # set with gear_table
+        model = eqx.tree_at(lambda mm: mm.excitation, model,
+                            jax.tree.map(lambda a: jnp.asarray(a, dtype), exc))
+    return model
+
+
+def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: float = 0.02,
+            extra_capacity: int = 4, *, dt: float | None = None, rebuild_every: int | None = None,
+            table_dt: float | None = None, settle: float | None = None) -> Prepared:
+    """Set up a stencil of designs ``[(d_mm, fill, e[, mu]), …]`` (the first is the centre:
+    dt, cadence and skin come from it). ``n_slots`` defaults to the most any design needs,
+    capped at the number the packing generator can place (see :func:`_packings`).
+
+    ``dt``, ``rebuild_every``, ``table_dt``: overrides of the time step (s), the pair-list
+    cadence (steps) and the gear table's spacing (s), so that the set-ups of several speeds
+    share their static structure (:mod:`gearpd_jax.design.batch`); ``settle``: the settle in s
+    (default: ``spec.settle``, ``"auto"`` resolved by :func:`pilot_settle` at the centre)."""
+    designs = [tuple(float(v) for v in x) for x in designs]
+    for x in designs:
+        validate_design(*x)
+    spec = dataclasses.replace(spec, settle=float(settle) if settle is not None
+                               else pilot_settle(spec, designs[0]))
+    d0, f0, e0 = designs[0][:3]
+    mu0 = designs[0][3] if len(designs[0]) > 3 else None
+    cfg = spec.base_config(d0, f0, e0, mu0)
+    if dt is not None:
+        cfg = cfg.replace(dt=float(dt))
+    hole_r, depth = cfg.hole_diameter_mm * 0.5e-3, cfg.hole_depth_mm * 1e-3
+    counts = [float(continuous_count(x[0] * 1e-3, x[1], hole_r, depth, cfg.count_fraction)) for x in designs]
+    need = max(slots_for(c) for c in counts)
+    explicit = n_slots is not None
+    n_slots = need if n_slots is None else int(n_slots)
+    if n_slots < need:
+        raise ValueError(f"n_slots: {n_slots} is fewer than the {need} slots the designs need")
+    # Packing radius: the centre's plus a margin (so a stencil around it shares the packing),
+    # or the largest design's when that is bigger.
+    r_pack = max(max(x[0] for x in designs) * 0.5e-3, d0 * 0.5e-3 * (1 + r_margin))
+    pos, n_cap = _packings(n_slots, r_pack, hole_r, depth, tuple(spec.seeds), explicit)
+    n_slots = pos.shape[1]
+    model = _template_model(cfg, n_slots, table_dt)
+    model = dataclasses.replace(model, r_max=r_pack)
+    if rebuild_every is not None:
+        model = dataclasses.replace(model, rebuild_every=int(rebuild_every))
+    pairs = allocate_pairs(model, pos[0], extra_capacity=extra_capacity, min_per_particle=10)
+    dt = float(model.dt)
+    m = model.rebuild_every
+    settle_blocks = max(0, math.ceil(float(spec.settle) / dt / m))
+    cycle = cycle_time(cfg.rpm, cfg.excitation, cfg.sine_freq)
+    meas_blocks = max(1, math.ceil(spec.duration / dt / m))
+    angles = cfg.hole_angle_deg * math.pi / 180 + 2 * math.pi * np.arange(spec.holes) / spec.holes
+    return Prepared(model, jnp.asarray(pos), jnp.asarray(angles), pairs, settle_blocks, meas_blocks,
+                    hole_r, depth, cfg.count_fraction, spec.mesh_period, meas_blocks * m * dt, n_cap,
+                    settle_blocks * m * dt, cycle,
+                    revolution_cycles(cfg.rpm, cycle, cfg.frame, cfg.gravity),
+                    resolve_backend(model))
+
+
+def effective_count(prep: Prepared, diameter_m, fill):
+    """The continuous count of the relaxation, capped at ``prep.n_cap`` (differentiable)."""
+    n = continuous_count(diameter_m, fill, prep.hole_radius, prep.hole_depth, prep.bed_fraction)
+    return n if math.isinf(prep.n_cap) else jnp.minimum(n, prep.n_cap)
+
+
+def design_model(prep: Prepared, x, angle):
+    """The Model of design ``x = (d_mm, fill, e[, mu])`` (arrays, differentiable) in the hole at
+    ``angle``; radius d/2, occupancy from the continuous count (capped, see :func:`prepare`)."""
+    d = x[0] * 1e-3
+    n_cont = effective_count(prep, d, x[1])
+    base = prep.model
+    n = base.n
+    dtype = base.radius.dtype
+    radius = jnp.full((n,), 0.5, dtype) * d
+    model = eqx.tree_at(lambda mm: (mm.radius, mm.restitution, mm.cavity.angle),
+                        base, (radius, jnp.asarray(x[2], dtype), jnp.asarray(angle, dtype)))
+    model = dataclasses.replace(model, occupancy=slot_weights(n_cont, n).astype(dtype))
+    if len(x) > 3:
+        model = eqx.tree_at(lambda mm: mm.friction, model, jnp.asarray(x[3], dtype))
+    return model
+
+
+def start_state(prep: Prepared, model, pos):
+    """Initial state of one member: the pair-list template rebuilt at ``pos`` (jittable)."""
+    template = prep.pairs
+    ps = eqx.tree_at(lambda p: (p.xi, p.touching, p.path), template,
+                     (jnp.zeros_like(template.xi), jnp.zeros_like(template.touching),
+                      jnp.zeros((model.n,), template.path.dtype)))
+    ps, _, _ = _pairs.rebuild(ps, shifted(model, jnp.asarray(pos, model.radius.dtype)), model.skin)
+    ps = eqx.tree_at(lambda p: (p.xi, p.touching), ps, (jnp.zeros_like(ps.xi), jnp.zeros_like(ps.touching)))
+    return initial_state(model, pos, ps, backend=prep.backend)
+
+
+class MemberResult(NamedTuple):
+    """One member's measurement: dissipated energy (J), cumulative dissipation per block (B,)
+    over the window, and the health flag (pair overflow, skin violation or non-finite)."""
+
+    dissipated: jnp.ndarray
+    per_block: jnp.ndarray
+    bad: jnp.ndarray
+
+
+def settle_member(prep: Prepared, model, pos, checkpoint: bool = True):
+    """Settled state of one member (energies reset)."""
+    s = start_state(prep, model, pos)
+    if prep.settle_blocks:
+        s, _ = run_blocks(model, s, prep.settle_blocks, checkpoint, prep.backend)
+    return eqx.tree_at(lambda st: st.ledger, s, s.ledger.reset_energies())
+
+
+def measure_member(model, s, n_blocks: int, checkpoint: bool = True, backend=None) -> tuple:
+    """Run ``n_blocks`` from state ``s``; returns (final state, MemberResult)."""
+    s, rec = run_blocks(model, s, n_blocks, checkpoint, backend)
+    per_block = rec.dissip_normal + rec.dissip_tangential + rec.dissip_rolling
+    led = s.ledger
+    # a block's path is checked by the rebuild after it: the window's last block is checked here
+    last = _pairs.skin_violated(s.pairs, model.skin, model.occupancy)
+    bad = health_code(led) | jnp.where(last, 2, 0).astype(jnp.int32)
+    return s, MemberResult(led.dissipated, per_block, bad)
+
+
+def member_dissipation(prep: Prepared, x, pos, angle, checkpoint: bool = True) -> MemberResult:
+    """Settle, then measure one member (one packing in one hole) of design ``x`` (pure)."""
+    model = design_model(prep, x, angle)
+    s = settle_member(prep, model, pos, checkpoint)
+    return measure_member(model, s, prep.meas_blocks, checkpoint, prep.backend)[1]
+
+
+def ensemble_dissipation(prep: Prepared, x, checkpoint: bool = True):
+    """Per-seed dissipation summed over holes (S,), J, a bad flag (S,), and the per-seed
+    cumulative dissipation at each block end of the window (S, B), J; vmapped (pure)."""
+    def per_seed(pos):
+        res = jax.vmap(lambda a: member_dissipation(prep, x, pos, a, checkpoint))(prep.angles)
+        return jnp.sum(res.dissipated), jnp.max(res.bad), jnp.sum(res.per_block, axis=0)
+
+    return jax.vmap(per_seed)(prep.pos)
+
+
+def window_stationarity(prep: Prepared, per_block):
+    """The stationarity test (:func:`gearpd_jax.steady.stationarity`) of an ensemble's window:
+    ``per_block`` (S, B) or (B,) cumulative dissipation at the window's block ends (J), seeds
+    averaged, cut into the excitation's cycles (``prep.cycle_s``); the gravity swing is removed
+    from windows of a revolution or more (full frame). Returns a :class:`gearpd_jax.steady.Stationarity`."""
+    cum = np.asarray(per_block, float)
+    cum = cum.mean(axis=0) if cum.ndim == 2 else cum
+    m = prep.model
+    step = m.rebuild_every * float(m.dt)
+    t = step * np.arange(1, cum.shape[-1] + 1)
+    cycle = prep.cycle_s if math.isfinite(prep.cycle_s) and prep.cycle_s > 0 else step
+    return stationarity(per_cycle_series(t, cum, 0.0, cycle), period=prep.revolution_cycles)
+
+
+def per_cycle(prep: Prepared, total):
+    """Energy over the measurement window → energy per mesh cycle."""
+    return total * prep.mesh_period / prep.measured_time
+
+
+@dataclasses.dataclass
+class Evaluation:
+    """Ensemble objective of one design (host values): per-cycle mean, its standard error, the
+    per-seed totals (J), the particle count (continuous, after the cap), the slot count, and
+    whether the count was capped (``n_requested``: the count ψ asked for), the settle
+    before the window, s (``settle_s``), and the window's stationarity test on the seeds' mean
+    per-cycle series (``steady``: True, False or None = too short to test; ``stationarity``:
+    its details, :func:`window_stationarity`)."""
+
+    design: tuple
+    dissipated_per_cycle_J: float
+    stderr_per_cycle_J: float
+    dissipated_J: float
+    per_seed_J: list
+    n_particles: float
+    n_slots: int
+    capped: bool = False
+    n_requested: float = math.nan
+    settle_s: float = math.nan
+    steady: bool | None = None
+    stationarity: dict | None = None
+
+
+_JIT: dict = {}
+
+
+def neutral(prep: Prepared) -> Prepared:
+    """``prep`` without its host-side per-speed floats (mesh period, window), which the compiled
+    rollout does not use: as static arguments they would recompile it for every speed."""
+    return prep._replace(mesh_period=0.0, measured_time=0.0, settle_s=0.0, cycle_s=0.0,
+                         revolution_cycles=None)
+
+
+_ENSEMBLE = eqx.filter_jit(ensemble_dissipation)
+
+
+def _ensemble(prep, x, *args, **kwargs):
+    return _ENSEMBLE(neutral(prep), x, *args, **kwargs)
+
+
+def jitted_ensemble(prep: Prepared):
+    """One compiled function per static structure (shapes, cadence), shared by every speed."""
+    key = (prep.model.n, prep.pairs.idx.shape[1], prep.model.rebuild_every, prep.settle_blocks,
+           prep.meas_blocks, prep.pos.shape, prep.angles.shape)
+    if key not in _JIT:
+        _JIT[key] = _ensemble
+    return _JIT[key]
+
+
+_HEALTH = ((1, "pair-list overflow"), (2, "skin violation"), (4, "non-finite energies"))
+
+
+def health_code(led):
+    """Run-health flags of a ledger as one int32: 1 pair-list overflow, 2 skin violation (a
+    particle moved more than half the skin between rebuilds), 4 non-finite dissipation; several
+    members combine with ``jnp.max`` (any flag set stays non-zero) and are decoded per member by
+    :func:`check_bad`."""
+    return (led.overflow.astype(jnp.int32) + 2 * led.skin_violation.astype(jnp.int32)
+            + 4 * (~jnp.isfinite(led.dissipated)).astype(jnp.int32))
+
+
+def check_bad(bad, what="design evaluation"):
+    """Raise ``FloatingPointError`` naming the tripped flags (any member's ``bad`` non-zero)."""
+    codes = np.asarray(bad).astype(np.int64).ravel()
+    if codes.any():
+        mask = int(np.bitwise_or.reduce(codes))
+        names = [name for bit, name in _HEALTH if mask & bit] or ["unknown flag"]
+        raise FloatingPointError(
+            f"{what}: {', '.join(names)} in {int(np.count_nonzero(codes))} of {codes.size} "
+            "member(s); raise extra_capacity (overflow) or lower dt / rebuild_every (skin)")
+
+
+RERUN_EXTRA_CAPACITY = 8  # twice prepare()'s default head-room
+
+
+def rerun_cadence(rebuild_every: int) -> int:
+    """Half the pair-list cadence, for the re-run after a tripped health flag."""
+    return max(1, int(rebuild_every) // 2)
+
+
+def rerun_settings(prep: Prepared) -> dict:
+    """The documented re-run after a tripped health flag: twice the pair head-room, half the
+    pair-list cadence (same dt and settle, so the same physics). The batched sweep uses the
+    same two."""
+    return {"extra_capacity": RERUN_EXTRA_CAPACITY,
+            "rebuild_every": rerun_cadence(prep.model.rebuild_every), "dt": float(prep.model.dt),
+            "settle": float(prep.settle_s)}
+
+
+def run_stencil(spec: DesignSpec, designs, n_slots=None, prep: Prepared | None = None,
+                what="design evaluation", windows: list | None = None):
+    """Per-seed totals of each design of a stencil with one slot set and common packings:
+    ``(prep, [tot (S,), …])``. A tripped health flag (pair-list overflow, skin violation,
+    non-finite energy) re-runs the stencil once with :func:`rerun_settings`; tripping again raises
+    ``FloatingPointError`` naming the flags — never a silently wrong number. ``windows``: a list
+    that receives each design's per-seed cumulative window (S, B) (:func:`window_stationarity`)."""
+    prep = prep if prep is not None else prepare(spec, designs, n_slots=n_slots)
+    for attempt in (0, 1):
+        fn = jitted_ensemble(prep)
+        outs = [fn(prep, jnp.asarray(d, float)) for d in designs]
+        bad = np.stack([np.asarray(o[1]) for o in outs])
+        try:
+            check_bad(bad, what)
+        except FloatingPointError:
+            if attempt:
+                raise
+            prep = prepare(spec, designs, n_slots=prep.model.n, **rerun_settings(prep))
+            continue
+        if windows is not None:
+            windows.extend(np.asarray(o[2]) for o in outs if len(o) > 2)
+        return prep, [np.asarray(o[0]) for o in outs]
+    raise AssertionError("unreachable")
+
+
+def counts(prep: Prepared, diameter_mm, fill) -> tuple[float, float, bool]:
+    """(effective count, requested count, capped) of a design, host floats."""
+    n_req = float(continuous_count(diameter_mm * 1e-3, fill, prep.hole_radius, prep.hole_depth,
+                                   prep.bed_fraction))
+    return min(n_req, prep.n_cap), n_req, n_req > prep.n_cap
+
+
+def evaluate_design(spec: DesignSpec, diameter_mm, fill, restitution, friction=None,
+                    prep: Prepared | None = None) -> Evaluation:
+    """Ensemble objective of one design (host side: prepares, runs the vmapped ensemble)."""
+    x = (diameter_mm, fill, restitution) + (() if friction is None else (friction,))
+    win: list = []
+    prep, (tot,) = run_stencil(spec, [x], prep=prep, windows=win)
+    st = window_stationarity(prep, win[0])
+    tot = np.asarray(tot)
+    n_eff, n_req, capped = counts(prep, diameter_mm, fill)
+    mean = float(tot.mean())
+    se = float(tot.std(ddof=1) / math.sqrt(len(tot))) if len(tot) > 1 else float("nan")
+    return Evaluation(x, float(per_cycle(prep, mean)), float(per_cycle(prep, se)), mean,
+                      tot.tolist(), n_eff, prep.model.n, capped, n_req, prep.settle_s, st.steady,
+                      st.to_dict())
+
+
+def evaluate_to_target(spec: DesignSpec, diameter_mm, fill, restitution, friction=None, *,
+                       target_stderr: float, max_seeds: int = 32) -> Evaluation:
+    """:func:`evaluate_design`, again with more seeds (0 … n−1, n from 1/√n scaling, at most
+    ``max_seeds``; each ensemble run whole) until the standard error of the mean dissipation per
+    cycle is at most ``target_stderr`` × the mean (``len(result.per_seed_J)`` seeds)."""
+    if not (math.isfinite(target_stderr) and target_stderr > 0):
+        raise ValueError(f"target_stderr: expected a positive relative standard error, got "
+                         f"{target_stderr!r}")
+    n = len(spec.seeds)
+    if not (isinstance(max_seeds, int) and max_seeds >= n):
+        raise ValueError(f"max_seeds: expected an integer ≥ the {n} seeds of spec, got {max_seeds!r}")
+    while True:
+        ev = evaluate_design(spec, diameter_mm, fill, restitution, friction)
+        mean, se = ev.dissipated_per_cycle_J, ev.stderr_per_cycle_J
+        rel = se / abs(mean) if mean and math.isfinite(se) else math.inf
+        if rel <= target_stderr or n >= max_seeds:
+            return ev
+        n = min(max_seeds, max(n + 1, math.ceil(n * (rel / target_stderr) ** 2)
+                               if math.isfinite(rel) else 2 * n))
+        spec = dataclasses.replace(spec, seeds=tuple(range(n)))

@@ -1,0 +1,311 @@
+"""Resumable speed × diameter sweeps of the design objective (``gearpd sweep``).
+
+Every case (rpm, diameter, fill) is the ensemble objective of :mod:`gearpd_jax.design.objective` (the same
+relaxed model as the design search, ``vmap`` over seeds and holes).
+
+Batched (default): for each diameter, the missing speeds are evaluated together by
+:func:`gearpd_jax.design.batch.evaluate_speeds` — one compiled program for speeds × seeds × holes,
+sharded over the devices JAX sees — and their rows are appended (and fsync-ed) when that batch
+finishes. The speeds of a diameter share one time step and pair-list cadence, chosen from *all*
+the sweep's speeds (:func:`gearpd_jax.design.batch.speed_settings`: the highest speed's), so a row does
+not depend on which speeds were still missing when it was computed (``dt_s`` records it).
+``batch=False`` evaluates case by case with each speed's own default dt (one row per case).
+
+A rerun with the same ``--out`` reads the finished rows and computes only the missing cases, so
+an interrupted sweep loses at most the batch in flight. A count the packing generator cannot
+place (e.g. ψ = 0.6 of 6–9 mm spheres in a 15 mm hole) is capped at the count it can place:
+``n_particles`` is the capped count, ``n_requested`` what ψ asked for, ``status = capped: …``. A
+case that cannot be evaluated at all is written with NaN energies and ``status = infeasible: …``
+(and not retried).
+
+No silent loss: a batch whose run health flags trip (pair-list overflow, skin violation or
+non-finite energies in any member) is re-run once with twice the pair head-room and half the
+pair-list cadence; if it trips again its rows are written with ``status = failed: …`` and the
+sweep goes on with the next diameter (a rerun of the sweep retries them).
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import sys
+import time
+from typing import Any
+
+from gearpd_jax.design.batch import evaluate_speeds, prepare_speeds, speed_settings
+from gearpd_jax.design.objective import (
+    RERUN_EXTRA_CAPACITY,
+    DesignSpec,
+    evaluate_design,
+    rerun_cadence,
+    validate_design,
+)
+
+COLUMNS = ("rpm", "diameter_mm", "fill", "restitution", "load_class", "excitation", "holes",
+           "seeds", "settle_s", "duration_s", "dissipated_J", "dissipated_per_cycle_J",
+           "stderr_per_cycle_J", "n_particles", "n_slots", "wall_time_s", "status",
+           "n_requested", "dt_s", "settle_used_s", "steady", "law", "fill_basis")
+KEY = ("rpm", "diameter_mm", "fill", "restitution", "load_class", "excitation", "holes", "seeds",
+       "settle_s", "duration_s", "law", "fill_basis")
+# model choices a file written before they were columns holds at their defaults
+MODEL_DEFAULTS = {"law": "hertz", "fill_basis": "bulk"}
+
+
+def _key(row) -> tuple:
+    out: list = []
+    for k in KEY:
+        v = (row.get(k) or MODEL_DEFAULTS[k]) if k in MODEL_DEFAULTS else row[k]
+        if k in ("excitation", *MODEL_DEFAULTS):
+            out.append(str(v))
+        elif k in ("load_class", "holes", "seeds"):
+            out.append(int(float(v)))
+        elif k == "settle_s" and v == "auto":
+            out.append(v)
+        else:
+            out.append(round(float(v), 9))
+    return tuple(out)
+
+
+def read_done(path) -> set:
+    """Keys of the finished cases in an existing CSV (an unfinished last line is ignored)."""
+    if not os.path.exists(path):
+        return set()
+    done = set()
+    with open(path, newline="") as fh:
+        for row in csv.DictReader(fh):
+            try:
+                float(row["dissipated_J"])
+                if str(row.get("status", "")).startswith("failed"):
+                    continue  # health flags tripped twice: a rerun tries again
+                done.add(_key(row))
+            except (KeyError, TypeError, ValueError):
+                continue
+    return done
+
+
+def _status(ev) -> str:
+    if getattr(ev, "capped", False):
+        return (f"capped: {ev.n_requested:.3g} particles requested, {ev.n_particles:.0f} placed "
+                "(the packing generator's limit)")
+    return "ok"
+
+
+def _result_row(row, ev, k=None, wall=0.0, dt=""):
+    """A finished row from an Evaluation (``k`` None) or speed ``k`` of a SpeedEvaluation."""
+    if k is not None:
+        ev_k = ev.evaluation(k)
+        dt = ev.dt
+    else:
+        ev_k = ev
+    return dict(row, dissipated_J=ev_k.dissipated_J, dissipated_per_cycle_J=ev_k.dissipated_per_cycle_J,
+                stderr_per_cycle_J=ev_k.stderr_per_cycle_J, n_particles=ev_k.n_particles,
+                n_slots=ev_k.n_slots, wall_time_s=wall, status=_status(ev_k),
+                n_requested=getattr(ev_k, "n_requested", ""), dt_s=dt,
+                settle_used_s=getattr(ev_k, "settle_s", ""), steady=getattr(ev_k, "steady", ""))
+
+
+def _failed_row(row, e, wall, kind="infeasible"):
+    return dict(row, dissipated_J="nan", dissipated_per_cycle_J="nan", stderr_per_cycle_J="nan",
+                n_particles="", n_slots="", wall_time_s=wall, status=f"{kind}: {e}",
+                n_requested="", dt_s="")
+
+
+def _header(path):
+    """The existing file's columns (a file from before a column was added keeps its own)."""
+    if not os.path.exists(path) or os.path.getsize(path) == 0:
+        return None
+    with open(path, newline="") as fh:
+        first = fh.readline()
+    return next(csv.reader([first])) if first.strip() else None
+
+
+def sweep(out_path, rpms, diameters_mm, *, fill=0.6, restitution=0.7, load_class=4,
+          excitation="sine", holes=1, seeds=2, settle="auto", duration=0.01, config=None,
+          progress=True, log=None, batch=True, devices=None, target_stderr=None,
+          max_seeds=32) -> list[dict]:
+    """Run the missing cases of ``rpms × diameters_mm`` and append them to ``out_path``.
+
+    ``settle``: ``"auto"`` (each diameter's batch settles as long as the longest pilot over the
+    sweep's speeds asks, :func:`gearpd_jax.design.objective.pilot_settle`; the row's ``settle_used_s``)
+    or a time in s;
+    ``batch``: evaluate each diameter's missing speeds as one batch (see the module text);
+    ``devices``: the devices the batch is sharded over (None: all);
+    ``target_stderr``: None, or a relative standard error: a case whose ``stderr_per_cycle_J`` is
+    above ``target_stderr`` × its mean is evaluated again with more seeds (0 … n−1 with n from
+    1/√n scaling, at most ``max_seeds``; a new row, the ensemble re-run whole) until it meets
+    the target or has ``max_seeds`` (:func:`final_rows` keeps each case's largest ensemble).
+    Returns the rows computed in this call. Raises ``ValueError`` naming the argument on bad
+    input (before anything is compiled)."""
+    rpms = [float(r) for r in rpms]
+    diameters_mm = [float(d) for d in diameters_mm]
+    if not rpms:
+        raise ValueError("rpm: no speed given")
+    if not diameters_mm:
+        raise ValueError("diameters_mm: no diameter given")
+    for r in rpms:
+        if not (math.isfinite(r) and r > 0):
+            raise ValueError(f"rpm: speeds must be positive, got {r}")
+    for d in diameters_mm:
+        try:
+            validate_design(d, fill, restitution)
+        except ValueError as e:  # name the sweep's argument: diameters_mm, fill or restitution
+            name, _, rest = str(e).partition(":")
+            raise ValueError(f"{'diameters_mm' if name == 'diameter' else name}:{rest}") from None
+    if not isinstance(seeds, int) or seeds < 1:
+        raise ValueError(f"seeds: expected a positive integer, got {seeds!r}")
+    if target_stderr is not None and not (math.isfinite(target_stderr) and target_stderr > 0):
+        raise ValueError(f"target_stderr: expected a positive relative standard error, got "
+                         f"{target_stderr!r}")
+    if not (isinstance(max_seeds, int) and max_seeds >= seeds):
+        raise ValueError(f"max_seeds: expected an integer ≥ seeds ({seeds}), got {max_seeds!r}")
+
+    def specs(n):
+        return {r: DesignSpec(rpm=r, load_class=load_class, excitation=excitation, holes=holes,
+                              seeds=tuple(range(n)), settle=settle, duration=duration,
+                              config=dict(config or {})) for r in rpms}
+
+    from gearpd_jax.outputs import check_out_file, exclusive_writer  # noqa: PLC0415
+
+    check_out_file(out_path, "sweep", flag="out_path")
+    log = log or (lambda m: print(f"gearpd: {m}", file=sys.stderr))
+    with exclusive_writer(out_path, "out_path"):
+        rows = _sweep(out_path, rpms, diameters_mm, fill, restitution, load_class, excitation,
+                      holes, seeds, settle, duration, specs(seeds), progress, log, batch, devices)
+        if target_stderr is None:
+            return rows
+        mine = {(round(r, 9), round(d, 9)) for r in rpms for d in diameters_mm}
+        while True:
+            from gearpd_jax.design.tables import read_sweep_csv  # noqa: PLC0415
+
+            todo: dict = {}  # seeds -> {diameter: [rpm]}
+            for row in final_rows(read_sweep_csv(out_path)):
+                if (round(row["rpm"], 9), round(row["diameter_mm"], 9)) not in mine or not (
+                        row["fill"] == fill and row["restitution"] == restitution
+                        and int(row["load_class"]) == load_class):
+                    continue
+                n = int(row["seeds"])
+                mean, se = row.get("dissipated_per_cycle_J"), row.get("stderr_per_cycle_J")
+                if mean is None or se is None or not math.isfinite(mean) or n >= max_seeds:
+                    continue
+                rel = se / abs(mean) if mean else math.inf
+                if rel <= target_stderr:
+                    continue
+                need = math.ceil(n * (rel / target_stderr) ** 2) if math.isfinite(rel) else 2 * n
+                n2 = min(max_seeds, max(n + 1, need))
+                todo.setdefault(n2, {}).setdefault(row["diameter_mm"], []).append(row["rpm"])
+            if not todo:
+                return rows
+            for n2, by_d in todo.items():
+                for d, rs in by_d.items():
+                    log(f"d={d:g} mm at {', '.join(f'{r:g}' for r in rs)} rpm: s.e. above "
+                        f"{100 * target_stderr:g} % of the mean; re-running with {n2} seeds")
+                    rows += _sweep(out_path, rs, [d], fill, restitution, load_class, excitation,
+                                   holes, n2, settle, duration, specs(n2), progress, log, batch,
+                                   devices)
+
+
+def final_rows(rows) -> list[dict]:
+    """Each case's row with the largest ensemble: of rows that differ only in ``seeds`` (a case
+    re-run with more seeds by ``target_stderr``), the one with the most, in file order."""
+    best: dict = {}
+    for row in rows:
+        try:
+            key = _key(dict(row, seeds=0))
+        except (KeyError, TypeError, ValueError):
+            continue
+        if key not in best or float(row["seeds"]) > float(best[key]["seeds"]):
+            best[key] = row
+    keep = {id(r) for r in best.values()}
+    return [r for r in rows if id(r) in keep]
+
+
+def _sweep(out_path, rpms, diameters_mm, fill, restitution, load_class, excitation, holes, seeds,
+           settle, duration, specs, progress, log, batch, devices) -> list[dict]:
+    done = read_done(out_path)
+    base = next(iter(specs.values())).config if specs else {}
+    model = {k: base.get(k, v) for k, v in MODEL_DEFAULTS.items()}
+    header = _header(out_path)
+    for k, v in model.items():
+        if header is not None and k not in header and v != MODEL_DEFAULTS[k]:
+            raise ValueError(f"out_path: {out_path} has no {k!r} column (its rows are {k} "
+                             f"{MODEL_DEFAULTS[k]!r}); write {k} {v!r} to a new file")
+    cases = []
+    for d in diameters_mm:
+        for r in rpms:
+            row = {"rpm": r, "diameter_mm": d, "fill": fill, "restitution": restitution, "load_class": load_class,
+                   "excitation": excitation, "holes": holes, "seeds": seeds, "settle_s": settle,
+                   "duration_s": duration, **model}
+            if _key(row) not in done:
+                cases.append(row)
+    log = log or (lambda m: print(f"gearpd: {m}", file=sys.stderr))
+    if len(done):
+        log(f"resuming {out_path}: {len(done)} finished case(s), {len(cases)} to run")
+    bar = None
+    if progress and cases:
+        from tqdm.auto import tqdm
+
+        bar = tqdm(total=len(cases), desc="sweep", unit="case", file=sys.stderr, leave=False)
+    rows = []
+    with open(out_path, "a", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=header or COLUMNS, extrasaction="ignore")
+        if header is None:
+            w.writeheader()
+            fh.flush()
+
+        def emit(done_rows):
+            for row in done_rows:
+                w.writerow(row)
+            fh.flush()
+            os.fsync(fh.fileno())
+            rows.extend(done_rows)
+            if bar is not None:
+                bar.update(len(done_rows))
+
+        if batch:
+            for d in diameters_mm:
+                todo = [row for row in cases if row["diameter_mm"] == d]
+                if not todo:
+                    continue
+                if bar is not None:
+                    bar.set_postfix(d=f"{d:g} mm", speeds=len(todo))
+                t0 = time.perf_counter()
+                spec = specs[todo[0]["rpm"]]
+                speeds = [row["rpm"] for row in todo]
+                try:
+                    settings = speed_settings(spec, rpms, (d, fill, restitution))
+                    try:
+                        ev: Any = evaluate_speeds(spec, speeds, d, fill, restitution,
+                                             settings=settings, devices=devices)
+                    except FloatingPointError as e:  # documented re-run, then give up loudly
+                        log(f"d={d:g} mm: {e}; re-running with 2x pair head-room and half the "
+                            f"cadence")
+                        retry = dict(settings, rebuild_every=rerun_cadence(settings["rebuild_every"]))
+                        sb = prepare_speeds(spec, speeds, [(d, fill, restitution)], settings=retry,
+                                            extra_capacity=RERUN_EXTRA_CAPACITY)
+                        ev = evaluate_speeds(spec, speeds, d, fill, restitution, settings=retry,
+                                             devices=devices, batch=sb)
+                except ValueError as e:  # the design cannot be set up (e.g. no sphere fits)
+                    log(f"d={d:g} mm skipped: {e}")
+                    emit([_failed_row(row, e, time.perf_counter() - t0) for row in todo])
+                    continue
+                except FloatingPointError as e:
+                    log(f"d={d:g} mm failed after the re-run: {e}")
+                    emit([_failed_row(row, e, time.perf_counter() - t0, "failed")
+                          for row in todo])
+                    continue
+                wall = (time.perf_counter() - t0) / len(todo)
+                emit([_result_row(row, ev, k, wall) for k, row in enumerate(todo)])
+        else:
+            for row in cases:
+                t0 = time.perf_counter()
+                try:
+                    ev = evaluate_design(specs[row["rpm"]], row["diameter_mm"], fill, restitution)
+                except ValueError as e:
+                    log(f"case rpm={row['rpm']:g}, d={row['diameter_mm']:g} mm skipped: {e}")
+                    emit([_failed_row(row, e, time.perf_counter() - t0)])
+                else:
+                    emit([_result_row(row, ev, wall=time.perf_counter() - t0)])
+    if bar is not None:
+        bar.close()
+    return rows
