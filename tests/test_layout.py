@@ -80,3 +80,23 @@ def test_block_packing_round_trip():
     assert par[L.slot(L.PARAMS, "dt")] == float(model.dt)
     assert par[L.slot(L.BLOCK_PARAMS, "pitch_radius")] == float(model.cavity.pitch_radius)
     assert par[L.slot(L.BLOCK_PARAMS, "carrier_mass")] == float(model.carrier.mass)
+
+
+def test_sources_name_python_functions_that_exist():
+    """The C++ comments name their Python specification (module.function): each name resolves."""
+    import importlib
+
+    for n in sorted(os.listdir(CC)):
+        with open(os.path.join(CC, n)) as fh:
+            text = fh.read()
+        for ref in sorted(set(re.findall(r"gearpd_jax(?:\.\w+)+", text))):
+            parts = ref.split(".")
+            for k in range(len(parts), 0, -1):  # the longest importable module, then attributes
+                try:
+                    obj = importlib.import_module(".".join(parts[:k]))
+                except ImportError:
+                    continue
+                for attr in parts[k:]:
+                    assert hasattr(obj, attr), f"{n}: {ref} does not exist"
+                    obj = getattr(obj, attr)
+                break

@@ -130,7 +130,7 @@ def test_duplicate_rows_are_dropped_with_a_warning(tmp_path):
         rows = gp.read_cases(f)
     assert [r["diameter_mm"] for r in rows] == [3.0, 4.0]
 
-    from gearpd_jax.design.sweeps import COLUMNS
+    from gearpd_jax.design.tables import COLUMNS
 
     s = tmp_path / "sweep.csv"
     with open(s, "w", newline="") as fh:

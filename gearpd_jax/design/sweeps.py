@@ -41,30 +41,7 @@ from gearpd_jax.design.objective import (
     rerun_cadence,
     validate_design,
 )
-
-COLUMNS = ("rpm", "diameter_mm", "fill", "restitution", "load_class", "excitation", "holes",
-           "seeds", "settle_s", "duration_s", "dissipated_J", "dissipated_per_cycle_J",
-           "stderr_per_cycle_J", "n_particles", "n_slots", "wall_time_s", "status",
-           "n_requested", "dt_s", "settle_used_s", "steady", "law", "fill_basis")
-KEY = ("rpm", "diameter_mm", "fill", "restitution", "load_class", "excitation", "holes", "seeds",
-       "settle_s", "duration_s", "law", "fill_basis")
-# model choices a file written before they were columns holds at their defaults
-MODEL_DEFAULTS = {"law": "hertz", "fill_basis": "bulk"}
-
-
-def _key(row) -> tuple:
-    out: list = []
-    for k in KEY:
-        v = (row.get(k) or MODEL_DEFAULTS[k]) if k in MODEL_DEFAULTS else row[k]
-        if k in ("excitation", *MODEL_DEFAULTS):
-            out.append(str(v))
-        elif k in ("load_class", "holes", "seeds"):
-            out.append(int(float(v)))
-        elif k == "settle_s" and v == "auto":
-            out.append(v)
-        else:
-            out.append(round(float(v), 9))
-    return tuple(out)
+from gearpd_jax.design.tables import COLUMNS, MODEL_DEFAULTS, _key
 
 
 def read_done(path) -> set:

@@ -8,6 +8,31 @@ import math
 
 import numpy as np
 
+#: The ``gearpd sweep`` CSV: its columns, and the ones that identify a case.
+COLUMNS = ("rpm", "diameter_mm", "fill", "restitution", "load_class", "excitation", "holes",
+           "seeds", "settle_s", "duration_s", "dissipated_J", "dissipated_per_cycle_J",
+           "stderr_per_cycle_J", "n_particles", "n_slots", "wall_time_s", "status",
+           "n_requested", "dt_s", "settle_used_s", "steady", "law", "fill_basis")
+KEY = ("rpm", "diameter_mm", "fill", "restitution", "load_class", "excitation", "holes", "seeds",
+       "settle_s", "duration_s", "law", "fill_basis")
+# model choices a file written before they were columns holds at their defaults
+MODEL_DEFAULTS = {"law": "hertz", "fill_basis": "bulk"}
+
+
+def _key(row) -> tuple:
+    out: list = []
+    for k in KEY:
+        v = (row.get(k) or MODEL_DEFAULTS[k]) if k in MODEL_DEFAULTS else row[k]
+        if k in ("excitation", *MODEL_DEFAULTS):
+            out.append(str(v))
+        elif k in ("load_class", "holes", "seeds"):
+            out.append(int(float(v)))
+        elif k == "settle_s" and v == "auto":
+            out.append(v)
+        else:
+            out.append(round(float(v), 9))
+    return tuple(out)
+
 
 def _get(row, key):
     """``row[key]``; a dotted key reads nested dicts (``"dissipated_J.total"``, ``"carrier.De"``)."""
@@ -61,8 +86,6 @@ def read_sweep_csv(path) -> list[dict]:
     appears twice (the same key columns) is kept once, with a ``UserWarning``."""
     import csv
     import warnings
-
-    from gearpd_jax.design.sweeps import _key
 
     out, seen, dropped = [], set(), 0
     with open(path, newline="") as fh:

@@ -1,6 +1,6 @@
 // gearpd-jax: all contact forces of one step in one pass (XLA FFI custom call, CPU).
 //
-// The specification is the pure-JAX reference, gearpd_jax.dem.integrate.contacts_reference
+// The specification is the pure-JAX reference, gearpd_jax.dem.forces.contacts_reference
 // (particle pairs from the half pair list, then the three walls of the cylindrical hole), with
 // the contact laws of gearpd_jax.dem.contact. Each contact is evaluated once and writes all its
 // outputs; the tests compare every output with the reference. Forward-mode tangents run the same
