@@ -2,7 +2,8 @@
 
 :mod:`.cases` (a grid of :func:`~gearpd_jax.simulate` runs, resumable), :mod:`.objective` (the
 design relaxation and the ensemble objective), :mod:`.estimators` (gradient estimators of it),
-:mod:`.batch` (one compiled batch over speeds × seeds × holes), :mod:`.sweeps` (resumable speed ×
+:mod:`.batch` (one compiled batch over speeds × seeds × holes), :mod:`.lyapunov` (Lyapunov
+exponents of the bed, Benettin's method), :mod:`.sweeps` (resumable speed ×
 diameter sweeps) and :mod:`.tables` (ensemble statistics and sweep tables).
 """
 
@@ -18,4 +19,5 @@ __getattr__, __dir__, __all__ = attach(__name__, {
     "evaluate_speeds": "batch", "prepare_speeds": "batch", "speed_settings": "batch",
     "sweep": "sweeps", "final_rows": "sweeps",
     "aggregate": "tables", "read_sweep_csv": "tables", "sweep_optimum": "tables",
+    "lyapunov_spectrum": "lyapunov", "dem_lyapunov": "lyapunov", "kaplan_yorke": "lyapunov",
 })
