@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 
 CASES = [
@@ -105,6 +106,10 @@ def main(argv=None):
     c.add_argument("b")
     a = p.parse_args(argv)
     if a.cmd == "run":
+        # checked here, not with gearpd_jax.outputs: the script also runs in older checkouts
+        parent = os.path.dirname(os.path.abspath(a.out))
+        if os.path.isdir(a.out) or not os.access(parent, os.W_OK | os.X_OK):
+            p.error(f"out: cannot write the file {a.out!r}")
         run(a.out)
     else:
         compare(a.a, a.b)

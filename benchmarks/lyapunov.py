@@ -19,6 +19,7 @@ import sys
 import time
 
 from gearpd_jax import setup_jax
+from gearpd_jax.outputs import check_result_file
 
 setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
 
@@ -54,6 +55,10 @@ def main(argv=None):
     p.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results",
                                                  "lyapunov_2026-12-17.json"))
     a = p.parse_args(argv)
+    try:
+        check_result_file(a.out)
+    except ValueError as err:
+        p.error(str(err))
     rows = []
     for item in a.cases.split(","):
         d, exc = item.split(":")

@@ -91,6 +91,20 @@ def check_plot_path(path, flag: str = "--plot") -> None:
         raise ValueError(f"{flag}: cannot write {path!r} (no permission)")
 
 
+def check_result_file(path, flag: str = "--out") -> None:
+    """``path`` is a result file (e.g. a benchmark's JSON) that can be written: checked before a
+    long run, so a typo in the name does not cost the run."""
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        raise ValueError(f"{flag}: {path!r} is a directory; expected a file")
+    parent = os.path.dirname(os.path.abspath(path))
+    if not os.path.isdir(parent):
+        raise ValueError(f"{flag}: directory {parent!r} does not exist")
+    if not os.access(parent, os.W_OK | os.X_OK) or (os.path.exists(path)
+                                                    and not os.access(path, os.W_OK)):
+        raise ValueError(f"{flag}: cannot write {path!r} (no permission)")
+
+
 def _first_line(path: str) -> str:
     with open(path, errors="replace") as fh:
         for line in fh:

@@ -10,8 +10,6 @@ from __future__ import annotations
 from gearpd_jax.dem import integrate as _integrate
 from gearpd_jax.dem.integrate import JAX, Backend
 
-KERNELS = ("auto", "native", "jax")
-
 
 def resolve_backend(model=None, kernel: str = "auto", tangent: str = "reference") -> Backend:
     """The backend a rollout of ``model`` runs on.
@@ -34,9 +32,10 @@ def resolve_backend(model=None, kernel: str = "auto", tangent: str = "reference"
     from gearpd_jax.engine.contacts import supports  # noqa: PLC0415
 
     if model is not None and not supports(model):
-        if kernel == "native":
-            raise ValueError("kernel='native': this model's contact law, parameter shapes or "
-                             "frame are not supported by the native kernel (use kernel='jax')")
+        requested, source = build.request(kernel)
+        if requested == "native":
+            raise ValueError(f"{source}: this model's contact law, parameter shapes or frame "
+                             "are not supported by the native kernel (use 'jax' or 'auto')")
         return JAX
     return NativeBackend(tangent=tangent)
 

@@ -154,10 +154,15 @@ def make_excitation(cfg: SimulationConfig, t_end: float) -> AbstractExcitation:
     from gearpd_jax.gear.excitation import make_gear_excitation  # noqa: PLC0415 (diffrax only when used)
 
     # The gear's inertia loses the 8 holes of this case's size (same hole as the DEM's).
-    return make_gear_excitation(cfg.rpm, cfg.load_class, t_end, preset=cfg.gear_preset,
-                                pitch_radius=cfg.hole_radius_mm * 1e-3,
-                                hole_diameter=cfg.hole_diameter_mm * 1e-3,
-                                hole_depth=cfg.hole_depth_mm * 1e-3)
+    # The mesh table is a host pre-computation, solved in float64 whatever the DEM's precision:
+    # in float32 the adaptive torsional solve cannot meet its tolerances (it exhausts max_steps).
+    # The DEM casts the table to its own dtype.
+    with jax.enable_x64(True):
+        exc = make_gear_excitation(cfg.rpm, cfg.load_class, t_end, preset=cfg.gear_preset,
+                                   pitch_radius=cfg.hole_radius_mm * 1e-3,
+                                   hole_diameter=cfg.hole_diameter_mm * 1e-3,
+                                   hole_depth=cfg.hole_depth_mm * 1e-3)
+        return jax.tree.map(np.asarray, exc)
 
 
 def cover_excitation(model: Model, cfg: SimulationConfig, t_run: float) -> Model:

@@ -152,6 +152,20 @@ def test_kernel_selection_errors():
         resolve_backend(odd, "native")
 
 
+def test_kernel_env_native_refuses_unsupported_model(monkeypatch):
+    """GEARPD_KERNEL=native is a request for the native kernel like kernel='native': a model it
+    cannot run is refused, naming the variable, not run on the JAX kernel behind its back."""
+    model, _ = _bed(n=10)
+    odd = eqx.tree_at(lambda m: m.friction, model, jnp.full((10,), 0.3))
+    monkeypatch.setenv("GEARPD_KERNEL", "native")
+    assert resolve_backend(model).name == "native"
+    with pytest.raises(ValueError, match="^GEARPD_KERNEL=native: .*not supported"):
+        resolve_backend(odd)
+    assert resolve_backend(odd, "jax").name == "jax"  # an explicit argument still wins
+    monkeypatch.setenv("GEARPD_KERNEL", "jax")
+    assert resolve_backend(model).name == "jax"
+
+
 def test_fallback_without_compiler(monkeypatch):
     """No compiler: 'auto' warns once and uses the JAX kernel; 'native' raises, naming why."""
     monkeypatch.setattr(_native, "_STATE", {"ok": False, "path": None, "reason": "no C++ compiler found"})

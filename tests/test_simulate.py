@@ -48,3 +48,28 @@ def test_stages_wall_time_and_energy_balance():
     assert s["energy_balance_abs_error_J"] == pytest.approx(err, rel=1e-9, abs=1e-18)
     assert s["energy_balance_rel_error"] == pytest.approx(err / max(d, abs(w)), rel=1e-9)
     assert s["energy_balance_rel_error"] < 0.01
+
+
+def test_float64_without_x64_mode_is_refused_naming_precision():
+    """The library does not switch float64 on behind the caller's back: precision=64 in a fresh
+    process without x64 mode is refused before anything compiles; precision=32 runs there."""
+    import os
+    import subprocess
+    import sys
+
+    code = (
+        "import jax, gearpd_jax as gp\n"
+        "assert not jax.config.read('jax_enable_x64')\n"
+        "try:\n"
+        "    gp.simulate(gp.SimulationConfig(diameter_mm=5, duration=1e-5, settle=0))\n"
+        "except ValueError as err:\n"
+        "    print('REFUSED', err)\n"
+        "r = gp.simulate(gp.SimulationConfig(diameter_mm=5, duration=1e-5, settle=0, precision=32))\n"
+        "print('RAN32', r.summary['precision'] == 32)\n"
+    )
+    env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "REFUSED precision: 64 needs JAX's float64 mode" in out.stdout
+    assert "RAN32 True" in out.stdout

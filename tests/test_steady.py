@@ -196,3 +196,26 @@ def test_a_start_bed_of_another_case_is_refused_naming_start():
         gp.simulate(cfg, start={"pos": pos}, progress=False)
     with pytest.raises(ValueError, match="^start: .*not finite"):
         gp.simulate(cfg, start={"pos": pos, "vel": vel * np.nan}, progress=False)
+
+
+def test_design_path_pilot_settles_the_capped_bed_when_the_count_does_not_pack():
+    """ψ 0.6 of 8 mm spheres asks for 2 in a 15 × 10 mm hole, where one fits: the design path
+    caps the count at what packs, and its settle pilot settles that capped bed instead of
+    stopping the search with the packing generator's error."""
+    from gearpd_jax.dem.packing import densest_count
+    from gearpd_jax.design import objective as D
+
+    cfg = {k: v for k, v in FAST.items() if k not in ("diameter_mm", "excitation")}
+    spec = D.DesignSpec(rpm=600, excitation="sine", seeds=(0,), duration=0.002,
+                        config=dict(cfg, settle_max=0.01))
+    x = (8.0, 0.6, 0.7)
+    with pytest.raises(ValueError, match="^fill: 2 particles"):
+        gp.simulate(spec.base_config(*x).replace(seed=0), progress=False)
+    capped = D._capped_config(spec.base_config(*x).replace(seed=0))
+    n_cap = densest_count(4e-3, 7.5e-3, 10e-3, seed=0)
+    model, _, _ = gp.build(capped)
+    assert n_cap == 1 and model.n == n_cap and capped.fill < 0.6
+    t = D.pilot_settle(spec, x)
+    assert 0 < t <= D.PILOT_MARGIN * (0.01 + 2e-3)  # the cap, rounded up to whole cycles
+    ev = D.evaluate_design(spec, *x)
+    assert ev.capped and ev.n_particles == 1 and ev.settle_s == pytest.approx(t, abs=2e-4)

@@ -50,7 +50,7 @@ import numpy as np
 from gearpd_jax.config import SimulationConfig
 from gearpd_jax.dem import pairs as _pairs
 from gearpd_jax.dem.integrate import shifted
-from gearpd_jax.dem.packing import _fcc_sites, random_packing
+from gearpd_jax.dem.packing import _fcc_sites, densest_count, random_packing
 from gearpd_jax.gear.paper import mesh_period
 from gearpd_jax.rollout import initial_state, resolve_backend, run_blocks
 from gearpd_jax.simulation import MAX_REBUILD_EVERY, allocate_pairs, build, simulate
@@ -228,9 +228,27 @@ PILOT_MARGIN = 1.25
 @functools.lru_cache(maxsize=256)
 def _pilot(cfg: SimulationConfig) -> tuple[float, bool]:
     msgs: list[str] = []
-    res = simulate(cfg.replace(duration=cycle_time(cfg.rpm, cfg.excitation, cfg.sine_freq)),
-                   progress=False, log=msgs.append)
+    cfg = cfg.replace(duration=cycle_time(cfg.rpm, cfg.excitation, cfg.sine_freq))
+    try:
+        res = simulate(cfg, progress=False, log=msgs.append)
+    except ValueError as err:
+        if not str(err).startswith("fill:"):
+            raise
+        # The design's count does not pack: its stencil is capped at what the generator places
+        # (_packings), so the pilot settles that capped bed (the first seed's densest count).
+        res = simulate(_capped_config(cfg), progress=False, log=msgs.append)
     return float(res.summary["settle_s"]), bool(res.summary["settle_capped"])
+
+
+def _capped_config(cfg: SimulationConfig) -> SimulationConfig:
+    """``cfg`` with its filling rate lowered to the densest count the packing generator places
+    for its seed (the count cap of the design path)."""
+    r, hole_r, depth = cfg.diameter_mm * 0.5e-3, cfg.hole_diameter_mm * 0.5e-3, cfg.hole_depth_mm * 1e-3
+    n_cap = densest_count(r, hole_r, depth, seed=cfg.seed)
+    if n_cap < 1:
+        raise ValueError(f"diameter: a sphere of {cfg.diameter_mm:g} mm does not fit in the hole")
+    per_fill = cfg.count_fraction * math.pi * hole_r**2 * depth / (math.pi / 6.0 * (2 * r) ** 3)
+    return cfg.replace(fill=n_cap / per_fill)
 
 
 def pilot_settle(spec: DesignSpec, design, log=None) -> float:

@@ -154,10 +154,9 @@ def check_kernel_env() -> str:
     return value
 
 
-def resolve(kernel: str) -> str:
-    """``"native"`` or ``"jax"`` for a requested kernel (see the module docstring)."""
-    import jax
-
+def request(kernel: str) -> tuple[str, str]:
+    """The kernel asked for, after ``GEARPD_KERNEL`` overrides ``"auto"``, and where the request
+    came from (``"kernel='native'"`` or ``"GEARPD_KERNEL=native"``: for error messages)."""
     if kernel == "auto" and os.environ.get("GEARPD_KERNEL"):
         requested = check_kernel_env()
         source = f"GEARPD_KERNEL={requested}"
@@ -165,6 +164,14 @@ def resolve(kernel: str) -> str:
         requested, source = kernel, f"kernel={kernel!r}"
     if requested not in CHOICES:
         raise ValueError(f"kernel: expected one of {', '.join(map(repr, CHOICES))}, got {requested!r}")
+    return requested, source
+
+
+def resolve(kernel: str) -> str:
+    """``"native"`` or ``"jax"`` for a requested kernel (see the module docstring)."""
+    import jax
+
+    requested, source = request(kernel)
     if requested == "jax":
         return "jax"
     cpu = jax.default_backend() == "cpu"
