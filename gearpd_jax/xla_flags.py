@@ -18,6 +18,7 @@ It takes effect only if JAX's CPU backend has not started yet.
 from __future__ import annotations
 
 import os
+import sys
 
 _FLAG = "--xla_cpu_experimental_ynn_fusion_type=-reduce"
 _KNOWN_JAXLIB = ("0.10.",)
@@ -56,3 +57,31 @@ def setup_jax(x64: bool = True, xla_flags: bool = True) -> None:
             sys.modules["jax"].config.update("jax_enable_x64", True)
         else:
             os.environ["JAX_ENABLE_X64"] = "1"
+
+
+def enable_compilation_cache() -> str | None:
+    """Persistent XLA compilation cache for the command line and its cluster workers (not for
+    library imports).
+
+    Every ``gearpd`` run compiles the same rollouts and hundreds of small host-side kernels of the
+    pair-list allocation again; cached on disk, a second run of a small case took 14 s of CPU
+    instead of 31 s (docs/performance.md). Directory: ``$GEARPD_CACHE_DIR`` or
+    ``~/.cache/gearpd-jax/xla``; ``GEARPD_NO_CACHE=1`` turns it off; a cache directory the user
+    already gave JAX (``JAX_COMPILATION_CACHE_DIR``) is left alone. Returns the directory used.
+    """
+    if os.environ.get("GEARPD_NO_CACHE") or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
+        return None
+    path = os.environ.get("GEARPD_CACHE_DIR") or os.path.join(
+        os.path.expanduser("~"), ".cache", "gearpd-jax", "xla")
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:
+        return None
+    settings = {"jax_compilation_cache_dir": path, "jax_persistent_cache_min_compile_time_secs": 0.0,
+                "jax_persistent_cache_min_entry_size_bytes": 0}
+    if "jax" in sys.modules:
+        for k, v in settings.items():
+            sys.modules["jax"].config.update(k, v)
+    else:  # read by JAX when a command imports it (a command that needs no JAX never does)
+        os.environ.update({k.upper(): str(v) for k, v in settings.items()})
+    return path

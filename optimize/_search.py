@@ -233,6 +233,23 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
                         spread)
 
 
+def tied_with(top: dict, rows: list, k: float = 2.0) -> list[dict]:
+    """The grid points not resolved from ``top``: their mean within ``k`` combined standard
+    errors of its mean (``top`` itself included; a point without an s.e., e.g. of one seed,
+    is listed: its distance cannot be judged)."""
+    def se(r):
+        v = r.get("stderr_per_cycle_J")
+        return math.inf if v is None or not math.isfinite(v) else float(v)
+
+    out = []
+    for r in rows:
+        gap = top["dissipated_per_cycle_J"] - r["dissipated_per_cycle_J"]
+        if r is top or gap <= k * math.hypot(se(top), se(r)):
+            out.append({key: r[key] for key in ("diameter_mm", "fill", "restitution")
+                        if key in r})
+    return out
+
+
 def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=True, *,
                restitutions=None, target_stderr=None, max_seeds=32) -> dict:
     """Ensemble objective on the Cartesian grid diameters × fills × restitutions, each point
@@ -242,9 +259,10 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
     ``fills`` / ``restitutions``: ``None`` keeps ``base["fill"]`` / ``base["restitution"]``
     fixed (then only the diameter is swept, the 1-D form). Always returns
     ``optimum_diameter_mm``, ``optimum_fill``, ``optimum_dissipated_per_cycle_J``,
-    ``cost_simulation_equivalents`` (the number of points, infeasible ones included) and
+    ``cost_simulation_equivalents`` (the number of points, infeasible ones included),
+    ``tied_with_optimum`` (the points within 2 combined s.e. of the best, :func:`tied_with`) and
     ``curve`` (rows with diameter_mm, fill, dissipated_per_cycle_J, stderr_per_cycle_J,
-    n_particles, status, wall_s). With a fill or restitution grid also ``optimum`` (diameter_mm, fill,
+    n_particles, status, settle_s, steady, wall_s). With a fill or restitution grid also ``optimum`` (diameter_mm, fill,
     restitution, dissipated_per_cycle_J, stderr_per_cycle_J of the best point) and ``grid`` (every
     point, rows as in ``curve`` plus restitution); ``curve`` is then the diameter slice of
     ``grid`` through the best point's fill and restitution. With ``target_stderr`` each point is
@@ -275,7 +293,8 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
         else:
             row.update({"dissipated_per_cycle_J": ev.dissipated_per_cycle_J,
                         "stderr_per_cycle_J": ev.stderr_per_cycle_J, "n_particles": ev.n_particles,
-                        "status": "capped" if getattr(ev, "capped", False) else "ok"})
+                        "status": "capped" if getattr(ev, "capped", False) else "ok",
+                        "settle_s": ev.settle_s, "steady": ev.steady})
             if target_stderr is not None:
                 row["seeds"] = len(ev.per_seed_J)
         row["wall_s"] = time.perf_counter() - t0
@@ -291,7 +310,8 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
     top = max(feasible, key=lambda r: r["dissipated_per_cycle_J"])
     out = {"optimum_diameter_mm": top["diameter_mm"], "optimum_fill": top["fill"],
            "optimum_dissipated_per_cycle_J": top["dissipated_per_cycle_J"],
-           "cost_simulation_equivalents": float(len(pts)), "curve": rows}
+           "cost_simulation_equivalents": float(len(pts)), "curve": rows,
+           "tied_with_optimum": tied_with(top, feasible)}
     if multi:
         out["curve"] = [r for r in rows
                         if r["fill"] == top["fill"] and r["restitution"] == top["restitution"]]

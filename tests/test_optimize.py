@@ -180,9 +180,10 @@ def test_bruteforce_3d_grid_optimum_and_comparison(monkeypatch, tmp_path, capsys
     bf1 = search_mod.bruteforce(DesignSpec(excitation="sine"), {"fill": 0.6, "restitution": 0.7},
                                 [3, 5], progress=False)
     assert set(bf1) == {"optimum_diameter_mm", "optimum_fill", "optimum_dissipated_per_cycle_J",
-                        "cost_simulation_equivalents", "curve"}
+                        "cost_simulation_equivalents", "curve", "tied_with_optimum"}
     assert set(bf1["curve"][0]) == {"diameter_mm", "fill", "dissipated_per_cycle_J",
-                                    "stderr_per_cycle_J", "n_particles", "status", "wall_s"}
+                                    "stderr_per_cycle_J", "n_particles", "status", "settle_s",
+                                    "steady", "wall_s"}
     # Bad grids name their option (checked before the search runs).
     p = argparse.ArgumentParser()
     add_arguments(p)
@@ -192,6 +193,19 @@ def test_bruteforce_3d_grid_optimum_and_comparison(monkeypatch, tmp_path, capsys
             run(p.parse_args(base + [opt, bad]))
     assert optimize_main(base + ["--grid-fill", "0.1:0.5:0.2"]) == 2
     assert "--grid-fill" in capsys.readouterr().err
+
+
+def test_tied_with_lists_the_points_within_two_combined_standard_errors():
+    rows = [{"diameter_mm": d, "fill": 0.6, "dissipated_per_cycle_J": v, "stderr_per_cycle_J": se}
+            for d, v, se in ((3, 6.03, 0.03), (4, 6.48, 0.11), (6, 6.49, 0.12), (7, 7.25, 0.63),
+                             (8, 4.95, 0.03), (9, 1.0, None))]
+    top = rows[3]
+    tied = search_mod.tied_with(top, rows)
+    # 3 mm: 1.22 / hypot(0.63, 0.03) = 1.93 s.e. (tied); 8 mm: 2.30 / 0.631 = 3.6 (resolved);
+    # 9 mm has no s.e. (one seed): listed, its distance cannot be judged
+    assert [r["diameter_mm"] for r in tied] == [3, 4, 6, 7, 9]
+    assert search_mod.tied_with(top, rows, k=1.0) == [{"diameter_mm": d, "fill": 0.6}
+                                                      for d in (7, 9)]
 
 
 def _corner_f(d, f):  # maximum on the corner d = 1 mm (lower bound), ψ = 0.95 (upper bound)

@@ -21,6 +21,7 @@ import sys  # noqa: E402
 from gearpd_jax.cli.options import SIM_OPTIONS  # noqa: E402
 from gearpd_jax.config import settle_arg  # noqa: E402
 from gearpd_jax.gear.paper import mesh_period  # noqa: E402
+from gearpd_jax.xla_flags import enable_compilation_cache  # noqa: E402, F401 (the command line's name)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -233,33 +234,6 @@ def make_parser() -> argparse.ArgumentParser:
 
     _cli_cases.add_subparsers(sub)
     return parser
-
-
-def enable_compilation_cache() -> str | None:
-    """Persistent XLA compilation cache for the command line (not for library imports).
-
-    Every ``gearpd`` run compiles the same rollouts and hundreds of small host-side kernels of the
-    pair-list allocation again; cached on disk, a second run of a small case took 14 s of CPU
-    instead of 31 s (docs/performance.md). Directory: ``$GEARPD_CACHE_DIR`` or
-    ``~/.cache/gearpd-jax/xla``; ``GEARPD_NO_CACHE=1`` turns it off; a cache directory the user
-    already gave JAX (``JAX_COMPILATION_CACHE_DIR``) is left alone. Returns the directory used.
-    """
-    if os.environ.get("GEARPD_NO_CACHE") or os.environ.get("JAX_COMPILATION_CACHE_DIR"):
-        return None
-    path = os.environ.get("GEARPD_CACHE_DIR") or os.path.join(
-        os.path.expanduser("~"), ".cache", "gearpd-jax", "xla")
-    try:
-        os.makedirs(path, exist_ok=True)
-    except OSError:
-        return None
-    settings = {"jax_compilation_cache_dir": path, "jax_persistent_cache_min_compile_time_secs": 0.0,
-                "jax_persistent_cache_min_entry_size_bytes": 0}
-    if "jax" in sys.modules:
-        for k, v in settings.items():
-            sys.modules["jax"].config.update(k, v)
-    else:  # read by JAX when a command imports it (a command that needs no JAX never does)
-        os.environ.update({k.upper(): str(v) for k, v in settings.items()})
-    return path
 
 
 def main(argv=None) -> int:

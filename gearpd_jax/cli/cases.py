@@ -9,10 +9,11 @@ de.jsonl --plot de.png``.
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import sys
 
-from gearpd_jax.cli.options import SIM_OPTIONS, add_target_arguments
+from gearpd_jax.cli.options import SIM_OPTIONS, add_cluster_arguments, add_target_arguments
 from gearpd_jax.config import settle_arg
 from gearpd_jax.gear.paper import mesh_period
 
@@ -74,6 +75,7 @@ def add_subparsers(sub) -> None:
                    "time (plot_dissipation_history, Fig. 16; needs --history); auto: damping with "
                    "--carrier, else diameter with several diameters, else speed" + _D)
     o.add_argument("--no-progress", action="store_true", help="no progress bars or case lines")
+    add_cluster_arguments(p)
     p.set_defaults(func=run_cases_cmd)
 
 
@@ -169,13 +171,19 @@ def run_cases_cmd(args) -> int:
             raise ValueError(f"--figure: {args.figure} draws one operating point against the "
                              f"diameter; this grid has {len(points)} (speed, load class) pairs: "
                              "run one speed and load class, or use --figure diameter")
+    from gearpd_jax import cluster
     from gearpd_jax.design.cases import ensemble_stats, read_cases, run_cases
 
+    flags = dict(workers_flag="--workers", scheduler_flag="--scheduler")
+    distributed = cluster.check_options(args.workers, args.scheduler, **flags)
     print(f"gearpd: {len(configs)} case(s) → {args.out}", file=sys.stderr)
-    rows = run_cases(configs, out=args.out, progress=not args.no_progress,
-                     history=(lambda c: True) if args.history else None,
-                     share_settle=args.share_settle, target_stderr=args.target_stderr,
-                     max_seeds=args.max_seeds)
+    with contextlib.ExitStack() as stack:
+        client = (stack.enter_context(cluster.connect(args.workers, args.scheduler, **flags))
+                  if distributed else None)
+        rows = run_cases(configs, out=args.out, progress=not args.no_progress,
+                         history=(lambda c: True) if args.history else None,
+                         share_settle=args.share_settle, target_stderr=args.target_stderr,
+                         max_seeds=args.max_seeds, client=client)
     print(f"gearpd: {len(rows)} row(s) in {args.out}", file=sys.stderr)
     _print_rows(rows)
     if args.target_stderr is not None:

@@ -114,6 +114,20 @@ def add_target_arguments(p, what: str) -> None:
                    help="the largest ensemble --target-stderr grows to (default 32)")
 
 
+def add_cluster_arguments(p) -> None:
+    """``--workers N`` and ``--scheduler ADDRESS``: where a multi-case command runs its cases
+    (:mod:`gearpd_jax.cluster`; default: one after another in this process)."""
+    g = p.add_argument_group("where the cases run (Dask; pip install -e '.[cluster]')")
+    g.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="run the cases on a local Dask cluster of N single-threaded worker "
+                        "processes (e.g. one per core); rows are the serial run's, written by this "
+                        "process as each case finishes (default: one case after another here)")
+    g.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run them on an existing Dask cluster instead (tcp://host:8786: `dask "
+                        "scheduler` and `dask worker` processes, or dask-jobqueue on SLURM / PBS); "
+                        "every worker needs gearpd-jax installed")
+
+
 def add_model_arguments(p: argparse.ArgumentParser) -> None:
     """``--config``, ``--law`` and ``--fill-basis`` (the model choices of ``gearpd simulate``)."""
     p.add_argument("--config", metavar="FILE.toml", default=None,

@@ -9,6 +9,7 @@ writer at a time: a second process asking for it is refused (:func:`exclusive_wr
 
 from __future__ import annotations
 
+import contextlib
 import glob
 import json
 import math
@@ -109,7 +110,8 @@ def bed_key(cfg: SimulationConfig) -> tuple:
 
 def run_cases(configs, *, out=None, tags=None, history=None, progress: bool = True, log=None,
               share_settle: bool = False, target_stderr: float | None = None,
-              max_seeds: int = 32, **simulate_kw) -> list[dict]:
+              max_seeds: int = 32, workers: int | None = None, scheduler: str | None = None,
+              client=None, **simulate_kw) -> list[dict]:
     """Run :func:`simulate` for each config; return (and append to ``out``) one row per case.
 
     Args:
@@ -139,6 +141,15 @@ def run_cases(configs, *, out=None, tags=None, history=None, progress: bool = Tr
             shaking are bistable, and their ensembles need many more members than others.
         max_seeds: the most seeds an ensemble tries with ``target_stderr`` (skipped packings
             count).
+        workers: run the cases on an embedded Dask ``LocalCluster`` of this many
+            single-threaded worker processes (:mod:`gearpd_jax.cluster`; needs the ``cluster``
+            extra). One case is one task (one bed's cases with ``share_settle``); this process
+            alone writes ``out``, each row as its case finishes, so rows are in the order the
+            cases finish, the returned list in the order of ``configs``; the rows are the serial
+            run's (same seeds, same programs). None (default): one case after another here.
+        scheduler: the address of an existing Dask scheduler (``tcp://host:8786``) instead.
+        client: a connected ``distributed.Client`` (e.g. from :func:`gearpd_jax.cluster.connect`)
+            to run on instead of ``workers`` / ``scheduler``; left open.
         **simulate_kw: passed to :func:`simulate` (``rebuild_every``, ``min_pairs_per_particle``, ...).
 
     Returns:
@@ -163,19 +174,26 @@ def run_cases(configs, *, out=None, tags=None, history=None, progress: bool = Tr
                          f"{target_stderr!r}")
     if not (isinstance(max_seeds, int) and max_seeds >= 1):
         raise ValueError(f"max_seeds: expected a positive integer, got {max_seeds!r}")
+    from gearpd_jax import cluster as _cluster  # noqa: PLC0415
+
+    distributed = _cluster.check_options(workers, scheduler)
+    if client is not None and distributed:
+        raise ValueError("client: give a connected client or workers / scheduler, not both")
     log = log or (lambda msg: print(f"gearpd: {msg}", file=sys.stderr))
+    with contextlib.ExitStack() as stack:
+        if out is not None:
+            from gearpd_jax.outputs import check_out_file, exclusive_writer  # noqa: PLC0415
 
-    def run(cs, ts):
-        return _run(cs, out, ts, history, progress, log, share_settle, simulate_kw)
+            if os.path.dirname(str(out)):
+                os.makedirs(os.path.dirname(str(out)), exist_ok=True)
+            check_out_file(out, "cases", flag="out")
+            stack.enter_context(exclusive_writer(out, "out"))
+        if distributed:
+            client = stack.enter_context(_cluster.connect(workers, scheduler))
 
-    if out is None:
-        return _until_target(run, configs, tags, target_stderr, max_seeds, log)
-    from gearpd_jax.outputs import check_out_file, exclusive_writer  # noqa: PLC0415
+        def run(cs, ts):
+            return _run(cs, out, ts, history, progress, log, share_settle, simulate_kw, client)
 
-    if os.path.dirname(str(out)):
-        os.makedirs(os.path.dirname(str(out)), exist_ok=True)
-    check_out_file(out, "cases", flag="out")
-    with exclusive_writer(out, "out"):
         return _until_target(run, configs, tags, target_stderr, max_seeds, log)
 
 
@@ -260,9 +278,8 @@ def _until_target(run, configs, tags, target, max_seeds, log) -> list[dict]:
     return rows
 
 
-def _run(configs, out, tags, history, progress, log, share_settle, simulate_kw) -> list[dict]:
-    from gearpd_jax.simulation import simulate  # noqa: PLC0415
-
+def _run(configs, out, tags, history, progress, log, share_settle, simulate_kw,
+         client=None) -> list[dict]:
     done = {}
     if out is not None and os.path.exists(out):
         for r in _read_lines(out):
@@ -275,46 +292,116 @@ def _run(configs, out, tags, history, progress, log, share_settle, simulate_kw) 
                 fh.seek(-1, os.SEEK_END)
                 if fh.read(1) != b"\n":
                     fh.write(b"\n")
-    rows, walls = [], []
-    beds: dict = {}  # bed_key -> (settled state, the case it came from)
-    todo = sum(case_key(c) not in done for c in configs)
-    for i, cfg in enumerate(configs):
-        key = case_key(cfg)
-        if key in done:
-            row = done[key]
-        else:
+    new: dict = {}  # index -> row of a case run now
+
+    def finish(i, row):
+        if tags is not None:
+            row["tag"] = tags[i]
+        if out is not None:
+            with open(out, "a") as fh:
+                fh.write(json.dumps(row, default=float) + "\n")
+        new[i] = row
+
+    todo = [i for i, c in enumerate(configs) if case_key(c) not in done]
+    if client is None:
+        walls: list = []
+        beds: dict = {}  # bed_key -> (settled state, the case it came from)
+        for i in todo:
             t0 = time.perf_counter()
-            bed = beds.get(bed_key(cfg)) if share_settle else None
-            try:
-                res = simulate(cfg, progress=progress, log=log,
-                               start=None if bed is None else bed[0], **simulate_kw)
-            except ValueError as e:
-                if not str(e).startswith("fill:"):
-                    raise
-                row = {"config": cfg.to_dict(), "skipped": str(e)}
-                log(f"skipped {_describe(cfg)}: {e}")
-            else:
-                row = dict(res.summary, config=cfg.to_dict(),
-                           start="packing" if bed is None else bed[1])
-                if share_settle and bed is None:
-                    st = res.state
-                    beds[bed_key(cfg)] = ({"pos": np.asarray(st.pos), "vel": np.asarray(st.vel),
-                                           "angvel": np.asarray(st.angvel)}, _describe(cfg))
-                if history is not None and history(cfg):
-                    row["history"] = _history(res)
-            if tags is not None:
-                row["tag"] = tags[i]
-            if out is not None:
-                with open(out, "a") as fh:
-                    fh.write(json.dumps(row, default=float) + "\n")
+            finish(i, _case_row(configs[i], beds if share_settle else None,
+                                history is not None and history(configs[i]), progress, log,
+                                simulate_kw))
             walls.append(time.perf_counter() - t0)
             if progress:
-                left = todo - len(walls)
+                left = len(todo) - len(walls)
                 eta = f", about {math.ceil(left * np.mean(walls) / 60)} min left" if left else ""
-                log(f"case {len(walls)}/{todo} ({_describe(cfg)}) in {walls[-1]:.0f} s{eta}")
+                log(f"case {len(walls)}/{len(todo)} ({_describe(configs[i])}) in "
+                    f"{walls[-1]:.0f} s{eta}")
+    else:
+        _run_on_cluster(client, configs, todo, history, progress, log, share_settle,
+                        simulate_kw, finish)
+    rows = []
+    for i, cfg in enumerate(configs):
+        row = new[i] if i in new else done[case_key(cfg)]
         if "skipped" not in row:
             rows.append(row)
     return rows
+
+
+def _case_row(cfg, beds, keep_history, progress, log, simulate_kw) -> dict:
+    """One case's row: its summary and config, or ``skipped`` when its packing cannot be
+    placed. ``beds``: the settled beds to start from and to add to (``share_settle``), or None."""
+    from gearpd_jax.simulation import simulate  # noqa: PLC0415
+
+    bed = beds.get(bed_key(cfg)) if beds is not None else None
+    try:
+        res = simulate(cfg, progress=progress, log=log,
+                       start=None if bed is None else bed[0], **simulate_kw)
+    except ValueError as e:
+        if not str(e).startswith("fill:"):
+            raise
+        log(f"skipped {_describe(cfg)}: {e}")
+        return {"config": cfg.to_dict(), "skipped": str(e)}
+    row = dict(res.summary, config=cfg.to_dict(), start="packing" if bed is None else bed[1])
+    if beds is not None and bed is None:
+        st = res.state
+        beds[bed_key(cfg)] = ({"pos": np.asarray(st.pos), "vel": np.asarray(st.vel),
+                               "angvel": np.asarray(st.angvel)}, _describe(cfg))
+    if keep_history:
+        row["history"] = _history(res)
+    return row
+
+
+def _cluster_task(group, *, x64, share_settle, simulate_kw):
+    """A worker's task: the cases of ``group`` (``(index, config dict, keep history)``; one
+    case, or one bed's cases with ``share_settle``), each as :func:`_case_row` gives it, with
+    the messages it logged."""
+    from gearpd_jax.cluster import worker_setup  # noqa: PLC0415
+
+    worker_setup(x64)
+    beds: dict | None = {} if share_settle else None
+    out = []
+    for i, cfg, keep in group:
+        msgs: list = []
+        row = _case_row(SimulationConfig.from_dict(cfg), beds, keep, False, msgs.append,
+                        simulate_kw)
+        out.append((i, row, msgs))
+    return out
+
+
+def _run_on_cluster(client, configs, todo, history, progress, log, share_settle, simulate_kw,
+                    finish) -> None:
+    """The ``todo`` cases on the cluster, one task per case (per bed with ``share_settle``:
+    its cases start from its first one's settled state, so they run in order on one worker);
+    each finished row is handed to ``finish`` in this process, which writes it."""
+    import jax  # noqa: PLC0415
+
+    from gearpd_jax.cluster import as_completed  # noqa: PLC0415
+
+    groups: dict = {}
+    for i in todo:
+        key = bed_key(configs[i]) if share_settle else i
+        groups.setdefault(key, []).append(
+            (i, configs[i].to_dict(), history is not None and history(configs[i])))
+    bar = None
+    if progress:
+        from tqdm.auto import tqdm  # noqa: PLC0415
+
+        bar = tqdm(total=len(todo), desc="cases", unit="case")
+    try:
+        for _, results in as_completed(client, _cluster_task, list(groups.values()),
+                                       x64=bool(jax.config.read("jax_enable_x64")),
+                                       share_settle=share_settle, simulate_kw=simulate_kw):
+            for i, row, msgs in results:
+                for m in msgs:
+                    log(f"{_describe(configs[i])}: {m}")
+                finish(i, row)
+                if bar is not None:
+                    bar.update(1)
+                    bar.set_postfix_str(_describe(configs[i]))
+    finally:
+        if bar is not None:
+            bar.close()
 
 
 def _describe_case(cfg) -> str:

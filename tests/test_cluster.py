@@ -1,0 +1,104 @@
+"""Cases on a Dask cluster give the serial run's rows; a killed worker loses and repeats nothing."""
+
+import json
+import os
+import signal
+import threading
+import time
+
+import pytest
+
+import gearpd_jax as gp
+from gearpd_jax import cluster
+from gearpd_jax.design.cases import read_cases, run_cases
+
+# Timing fields differ between runs; NaNs in the stationarity details compare via JSON.
+_TIMING = ("wall_time_s", "wall_parts_s", "compile_time_s", "particle_steps_per_s")
+_BASE = gp.SimulationConfig(diameter_mm=5.0, hole_depth_mm=10.0, excitation="sine",
+                            sine_freq=1000.0, sine_accel=500.0, settle=0.002, duration=0.002)
+
+
+def _physics(row) -> str:
+    return json.dumps({k: v for k, v in row.items() if k not in _TIMING}, sort_keys=True,
+                      default=float)
+
+
+def _by_case(rows) -> dict:
+    return {json.dumps(r["config"], sort_keys=True): _physics(r) for r in rows}
+
+
+def test_local_cluster_rows_equal_the_serial_rows(tmp_path):
+    cfgs = [_BASE.replace(seed=s, rpm=r) for s in (0, 1) for r in (600.0, 900.0)]
+    serial = run_cases(cfgs, out=tmp_path / "serial.jsonl", progress=False)
+    dist = run_cases(cfgs, out=tmp_path / "cluster.jsonl", progress=False, workers=2)
+    # the returned rows are in the order of the configs, the file's in the order they finished
+    assert [r["config"] for r in dist] == [c.to_dict() for c in cfgs]
+    assert [_physics(r) for r in dist] == [_physics(r) for r in serial]  # bitwise: same programs
+    on_disk = read_cases(tmp_path / "cluster.jsonl")
+    assert len(on_disk) == len(cfgs) and _by_case(on_disk) == _by_case(serial)
+    # a rerun on the same file resumes: nothing runs again, nothing is appended
+    again = run_cases(cfgs, out=tmp_path / "cluster.jsonl", progress=False, workers=2)
+    assert [_physics(r) for r in again] == [_physics(r) for r in serial]
+    assert len((tmp_path / "cluster.jsonl").read_text().splitlines()) == len(cfgs)
+
+
+def test_a_worker_killed_mid_case_costs_a_rerun_not_a_row(tmp_path):
+    from distributed import Client, LocalCluster
+
+    cfgs = [_BASE.replace(seed=s) for s in range(6)]
+    out = tmp_path / "rows.jsonl"
+    killed: list = []
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as lc, Client(lc) as client:
+        pids = client.run(os.getpid)
+
+        def kill_one_busy_worker():
+            deadline = time.monotonic() + 300
+            while time.monotonic() < deadline and not killed:
+                busy = [w for w, tasks in client.processing().items() if tasks]
+                done = len(out.read_text().splitlines()) if out.exists() else 0
+                if busy and done >= 1:  # one case written, another one running: kill its worker
+                    os.kill(pids[busy[0]], signal.SIGKILL)
+                    killed.append(busy[0])
+                time.sleep(0.05)
+
+        watcher = threading.Thread(target=kill_one_busy_worker)
+        watcher.start()
+        rows = run_cases(cfgs, out=out, progress=False, client=client)
+        watcher.join()
+    assert killed, "no worker was killed: the test did not exercise the re-run"
+    lines = out.read_text().splitlines()
+    assert len(lines) == len(cfgs)  # every case once: none lost, none written twice
+    configs = sorted(json.loads(line)["seed"] for line in lines)
+    assert configs == list(range(6))
+    assert [r["config"]["seed"] for r in rows] == list(range(6))
+    serial = run_cases(cfgs[:2], progress=False)  # a re-run case is the case
+    assert [_physics(r) for r in rows[:2]] == [_physics(r) for r in serial]
+
+
+def test_cluster_options_are_checked_before_anything_runs():
+    for bad in (0, -2, True, 1.5):
+        with pytest.raises(ValueError, match="^workers: expected a positive number"):
+            cluster.check_options(workers=bad)
+    with pytest.raises(ValueError, match="^workers: give workers .* not both"):
+        cluster.check_options(workers=2, scheduler="tcp://127.0.0.1:8786")
+    with pytest.raises(ValueError, match="^scheduler: expected a scheduler address"):
+        cluster.check_options(scheduler=" ")
+    assert cluster.check_options() is False and cluster.check_options(workers=2) is True
+    t0 = time.monotonic()
+    with pytest.raises(ValueError, match="^--scheduler: cannot reach a Dask scheduler at "
+                                         "'tcp://127.0.0.1:1'"):
+        with cluster.connect(scheduler="tcp://127.0.0.1:1", scheduler_flag="--scheduler"):
+            pass
+    assert time.monotonic() - t0 < 5 * cluster.CONNECT_TIMEOUT_S  # fails in seconds, not minutes
+
+
+def test_without_dask_the_options_say_how_to_get_it(monkeypatch):
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, "find_spec",
+                        lambda name, *a: None if name == "distributed" else real(name, *a))
+    with pytest.raises(ValueError, match=r"^--workers: needs dask.distributed.*\[cluster\]"):
+        cluster.check_options(workers=2, workers_flag="--workers")
+    assert cluster.check_options() is False  # the serial path needs nothing
