@@ -19,6 +19,7 @@ import sys
 import time
 
 from gearpd_jax import setup_jax
+from gearpd_jax.config import settle_arg
 from gearpd_jax.outputs import check_result_file
 
 setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
@@ -31,12 +32,14 @@ def run_case(d_mm: float, excitation: str, k: int, renorms: int, transient: int,
     cfg = gp.SimulationConfig(diameter_mm=d_mm, excitation=excitation, sine_accel=500.0,
                               sine_freq=240.0, settle=settle, duration=0.002)
     res = gp.simulate(cfg, progress=False, log=lambda m: None)
+    settled = float(res.summary["settle_s"])
     t0 = time.perf_counter()
     r = dem_lyapunov(res.model, res.state, k, 1, renorms, transient=transient)
     marks = [int(f * renorms) - 1 for f in (0.2, 0.4, 0.6, 0.8, 1.0)]
     return {"diameter_mm": d_mm, "excitation": excitation, "rpm": cfg.rpm,
             "load_class": cfg.load_class, "n_particles": res.model.n, "k": k,
-            "settle_s": settle, "window_s": r.time, "dt_s": float(res.model.dt),
+            "settle": settle, "settle_s": settled,
+            "settle_capped": res.summary.get("settle_capped"), "window_s": r.time, "dt_s": float(res.model.dt),
             "rebuild_every": res.model.rebuild_every,
             "exponents_per_s": sorted(map(float, r.exponents), reverse=True),
             "running_estimates_per_s": {f"{(m + 1) / renorms:.1f}": [float(v) for v in r.history[m]]
@@ -51,7 +54,9 @@ def main(argv=None):
     p.add_argument("--k", type=int, default=4)
     p.add_argument("--renorms", type=int, default=4000)
     p.add_argument("--transient", type=int, default=100)
-    p.add_argument("--settle", type=float, default=0.03)
+    p.add_argument("--settle", type=settle_arg, default=0.03,
+                   help="settle before the tangents start: a time, s, or auto (until the "
+                        "dissipation per cycle is stationary, as simulate's default)")
     p.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results",
                                                  "lyapunov_2026-12-17.json"))
     a = p.parse_args(argv)
