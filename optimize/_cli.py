@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
@@ -10,6 +11,7 @@ import sys
 import time
 
 from gearpd_jax.cli.options import (
+    add_cluster_arguments,
     add_model_arguments,
     add_target_arguments,
     default_excitation,
@@ -93,6 +95,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="brute-force restitution coefficients, start:stop:step or a comma list, "
                         "within 0.3–0.95 (default: none, --restitution fixed)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_cluster_arguments(p)
 
 
 def spec_from_args(args):
@@ -133,6 +136,14 @@ def run(args) -> dict:
     except ValueError as e:
         raise ValueError(f"--{str(e).split(':')[0].replace('diameter', 'diameter-mm')}:"
                          f"{str(e).split(':', 1)[1]}") from None
+    from gearpd_jax import cluster
+
+    flags = dict(workers_flag="--workers", scheduler_flag="--scheduler")
+    distributed = cluster.check_options(getattr(args, "workers", None),
+                                        getattr(args, "scheduler", None), **flags)
+    if distributed and not args.compare_bruteforce:
+        raise ValueError("--workers: the cluster evaluates the brute-force grid's points "
+                         "(--compare-bruteforce); the search's own stencils run in this process")
     grid = parse_grid(args.grid_mm, "--grid-mm", "diameter", " mm")
     grid_fill = (None if getattr(args, "grid_fill", None) is None
                  else parse_grid(args.grid_fill, "--grid-fill", "fill"))
@@ -221,8 +232,12 @@ def run(args) -> dict:
                               target_stderr=target)
     if args.compare_bruteforce:
         t_bf = time.perf_counter()
-        bf = bruteforce(spec, start, grid, grid_fill, progress=not args.no_progress,
-                        restitutions=grid_rest, target_stderr=target, max_seeds=max_seeds)
+        with contextlib.ExitStack() as stack:
+            client = (stack.enter_context(cluster.connect(args.workers, args.scheduler, **flags))
+                      if distributed else None)
+            bf = bruteforce(spec, start, grid, grid_fill, progress=not args.no_progress,
+                            restitutions=grid_rest, target_stderr=target, max_seeds=max_seeds,
+                            client=client)
         out["wall_s"]["bruteforce"] = time.perf_counter() - t_bf
         out["bruteforce"] = bf
         best = bf["optimum_dissipated_per_cycle_J"]

@@ -250,8 +250,43 @@ def tied_with(top: dict, rows: list, k: float = 2.0) -> list[dict]:
     return out
 
 
+def grid_row(point, *, spec, friction, multi, target_stderr, max_seeds) -> dict:
+    """One brute-force point ``(d, ψ, e)``: :func:`evaluate_design` (or, with ``target_stderr``,
+    :func:`evaluate_to_target`) as a row of the curve; a design the packing generator cannot
+    place is a row with its reason as ``status``."""
+    d, f, e = point
+    row: dict = {"diameter_mm": d, "fill": f}
+    if multi:
+        row["restitution"] = e
+    t0 = time.perf_counter()
+    try:
+        ev = (evaluate_design(spec, d, f, e, friction) if target_stderr is None
+              else evaluate_to_target(spec, d, f, e, friction, target_stderr=target_stderr,
+                                      max_seeds=max_seeds))
+    except ValueError as err:  # the packing generator cannot place the particles
+        row.update({"dissipated_per_cycle_J": None, "stderr_per_cycle_J": None,
+                    "n_particles": None, "status": str(err)})
+    else:
+        row.update({"dissipated_per_cycle_J": ev.dissipated_per_cycle_J,
+                    "stderr_per_cycle_J": ev.stderr_per_cycle_J, "n_particles": ev.n_particles,
+                    "status": "capped" if getattr(ev, "capped", False) else "ok",
+                    "settle_s": ev.settle_s, "steady": ev.steady})
+        if target_stderr is not None:
+            row["seeds"] = len(ev.per_seed_J)
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def _grid_task(point, *, x64, **kw) -> dict:
+    """A cluster worker's task: one brute-force point (:func:`grid_row`)."""
+    from gearpd_jax.cluster import worker_setup
+
+    worker_setup(x64)
+    return grid_row(point, **kw)
+
+
 def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=True, *,
-               restitutions=None, target_stderr=None, max_seeds=32) -> dict:
+               restitutions=None, target_stderr=None, max_seeds=32, client=None) -> dict:
     """Ensemble objective on the Cartesian grid diameters × fills × restitutions, each point
     evaluated like the search's (:func:`evaluate_design` with the same ``spec``: seeds, settle,
     duration; friction ``base.get("friction")``); one simulation-equivalent per point.
@@ -267,7 +302,8 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
     point, rows as in ``curve`` plus restitution); ``curve`` is then the diameter slice of
     ``grid`` through the best point's fill and restitution. With ``target_stderr`` each point is
     :func:`evaluate_to_target` (more seeds until its relative s.e. is below it, at most
-    ``max_seeds``; rows then also have ``seeds``)."""
+    ``max_seeds``; rows then also have ``seeds``). ``client``: a ``distributed.Client``
+    (:mod:`gearpd_jax.cluster`) to evaluate the points on, one task each (same rows)."""
     multi = fills is not None or restitutions is not None
     fills = [base["fill"]] if fills is None else list(fills)
     restitutions = [base["restitution"]] if restitutions is None else list(restitutions)
@@ -277,33 +313,26 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
         from tqdm.auto import tqdm
 
         bar = tqdm(total=len(pts), desc="bruteforce", unit="case", file=sys.stderr, leave=False)
-    rows = []
-    for d, f, e in pts:
-        row: dict = {"diameter_mm": d, "fill": f}
-        if multi:
-            row["restitution"] = e
-        t0 = time.perf_counter()
-        try:
-            ev = (evaluate_design(spec, d, f, e, base.get("friction")) if target_stderr is None
-                  else evaluate_to_target(spec, d, f, e, base.get("friction"),
-                                          target_stderr=target_stderr, max_seeds=max_seeds))
-        except ValueError as err:  # the packing generator cannot place the particles
-            row.update({"dissipated_per_cycle_J": None, "stderr_per_cycle_J": None,
-                        "n_particles": None, "status": str(err)})
-        else:
-            row.update({"dissipated_per_cycle_J": ev.dissipated_per_cycle_J,
-                        "stderr_per_cycle_J": ev.stderr_per_cycle_J, "n_particles": ev.n_particles,
-                        "status": "capped" if getattr(ev, "capped", False) else "ok",
-                        "settle_s": ev.settle_s, "steady": ev.steady})
-            if target_stderr is not None:
-                row["seeds"] = len(ev.per_seed_J)
-        row["wall_s"] = time.perf_counter() - t0
-        rows.append(row)
+    kw = dict(spec=spec, friction=base.get("friction"), multi=multi,
+              target_stderr=target_stderr, max_seeds=max_seeds)
+    if client is None:
+        done = ((i, grid_row(pt, **kw)) for i, pt in enumerate(pts))
+    else:
+        import jax
+
+        from gearpd_jax.cluster import as_completed
+
+        done = as_completed(client, _grid_task, pts, x64=bool(jax.config.read("jax_enable_x64")),
+                            **kw)
+    by_point: dict = {}
+    for i, row in done:
+        by_point[i] = row
         if bar is not None:
             bar.update(1)
-            bar.set_postfix(d=f"{d:.2f}", fill=f"{f:.2f}", e=f"{e:.2f}")
+            bar.set_postfix(d=f"{pts[i][0]:.2f}", fill=f"{pts[i][1]:.2f}", e=f"{pts[i][2]:.2f}")
     if bar is not None:
         bar.close()
+    rows = [by_point[i] for i in range(len(pts))]
     feasible = [r for r in rows if r["dissipated_per_cycle_J"] is not None]
     if not feasible:
         raise ValueError("grid: no feasible case in the brute-force grid")

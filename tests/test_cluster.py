@@ -42,35 +42,79 @@ def test_local_cluster_rows_equal_the_serial_rows(tmp_path):
     assert len((tmp_path / "cluster.jsonl").read_text().splitlines()) == len(cfgs)
 
 
-def test_a_worker_killed_mid_case_costs_a_rerun_not_a_row(tmp_path):
+@pytest.fixture(scope="module")
+def client():
+    """One local cluster of 2 workers for the tests below (each worker compiles once)."""
     from distributed import Client, LocalCluster
 
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                      dashboard_address=None) as lc, Client(lc) as c:
+        yield c
+
+
+_SPEC_CONFIG = dict(hole_depth_mm=10.0, sine_freq=1000.0, sine_accel=500.0)
+
+
+def test_sweep_on_a_cluster_writes_the_serial_sweeps_rows(tmp_path, client):
+    from gearpd_jax.design.sweeps import sweep
+    from gearpd_jax.design.tables import read_sweep_csv
+
+    kw = dict(excitation="sine", seeds=2, settle=0.002, duration=0.002, config=_SPEC_CONFIG,
+              progress=False)
+    serial = sweep(tmp_path / "serial.csv", [600.0, 900.0], [4.0, 5.0], **kw)
+    dist = sweep(tmp_path / "cluster.csv", [600.0, 900.0], [4.0, 5.0], client=client, **kw)
+
+    def table(rows):
+        return sorted(json.dumps({k: v for k, v in r.items() if not k.startswith("wall")},
+                                 sort_keys=True, default=str) for r in rows)
+
+    assert len(dist) == 4 and table(dist) == table(serial)
+    assert table(read_sweep_csv(tmp_path / "cluster.csv")) == table(
+        read_sweep_csv(tmp_path / "serial.csv"))
+    with pytest.raises(ValueError, match="^workers: a sweep on a cluster runs each diameter"):
+        sweep(tmp_path / "other.csv", [600.0], [4.0], client=client, batch=False, **kw)
+
+
+def test_bruteforce_grid_on_a_cluster_equals_the_serial_grid(client):
+    from gearpd_jax.design.objective import DesignSpec
+    from optimize._search import bruteforce
+
+    spec = DesignSpec(excitation="sine", seeds=(0, 1), settle=0.002, duration=0.002,
+                      config=_SPEC_CONFIG)
+    base = {"fill": 0.6, "restitution": 0.7}
+    serial = bruteforce(spec, base, [4.0, 5.0], progress=False)
+    dist = bruteforce(spec, base, [4.0, 5.0], progress=False, client=client)
+    for key in ("optimum_diameter_mm", "optimum_dissipated_per_cycle_J", "tied_with_optimum"):
+        assert dist[key] == serial[key]
+    drop = ("wall_s",)
+    assert [{k: v for k, v in r.items() if k not in drop} for r in dist["curve"]] == [
+        {k: v for k, v in r.items() if k not in drop} for r in serial["curve"]]
+
+
+def test_a_worker_killed_mid_case_costs_a_rerun_not_a_row(tmp_path, client):
     cfgs = [_BASE.replace(seed=s) for s in range(6)]
     out = tmp_path / "rows.jsonl"
     killed: list = []
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as lc, Client(lc) as client:
-        pids = client.run(os.getpid)
+    pids = client.run(os.getpid)
 
-        def kill_one_busy_worker():
-            deadline = time.monotonic() + 300
-            while time.monotonic() < deadline and not killed:
-                busy = [w for w, tasks in client.processing().items() if tasks]
-                done = len(out.read_text().splitlines()) if out.exists() else 0
-                if busy and done >= 1:  # one case written, another one running: kill its worker
-                    os.kill(pids[busy[0]], signal.SIGKILL)
-                    killed.append(busy[0])
-                time.sleep(0.05)
+    def kill_one_busy_worker():
+        deadline = time.monotonic() + 300
+        while time.monotonic() < deadline and not killed:
+            busy = [w for w, tasks in client.processing().items() if tasks]
+            done = len(out.read_text().splitlines()) if out.exists() else 0
+            if busy and done >= 1:  # one case written, another one running: kill its worker
+                os.kill(pids[busy[0]], signal.SIGKILL)
+                killed.append(busy[0])
+            time.sleep(0.05)
 
-        watcher = threading.Thread(target=kill_one_busy_worker)
-        watcher.start()
-        rows = run_cases(cfgs, out=out, progress=False, client=client)
-        watcher.join()
+    watcher = threading.Thread(target=kill_one_busy_worker)
+    watcher.start()
+    rows = run_cases(cfgs, out=out, progress=False, client=client)
+    watcher.join()
     assert killed, "no worker was killed: the test did not exercise the re-run"
     lines = out.read_text().splitlines()
     assert len(lines) == len(cfgs)  # every case once: none lost, none written twice
-    configs = sorted(json.loads(line)["seed"] for line in lines)
-    assert configs == list(range(6))
+    assert sorted(json.loads(line)["seed"] for line in lines) == list(range(6))
     assert [r["config"]["seed"] for r in rows] == list(range(6))
     serial = run_cases(cfgs[:2], progress=False)  # a re-run case is the case
     assert [_physics(r) for r in rows[:2]] == [_physics(r) for r in serial]

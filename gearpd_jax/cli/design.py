@@ -3,9 +3,12 @@
 
 from __future__ import annotations
 
+import contextlib
 import sys
 
+from gearpd_jax import cluster
 from gearpd_jax.cli.options import (
+    add_cluster_arguments,
     add_model_arguments,
     add_target_arguments,
     check_grid_size,
@@ -29,12 +32,22 @@ def run_sweep(args) -> int:
     cfg = model_config(args)
     if args.hole_depth_mm is not None:
         cfg["hole_depth_mm"] = args.hole_depth_mm
+    flags = dict(workers_flag="--workers", scheduler_flag="--scheduler")
+    distributed = cluster.check_options(args.workers, args.scheduler, **flags)
+    if distributed and args.no_batch:
+        raise ValueError("--workers: a sweep on a cluster runs each diameter's speeds as one "
+                         "batch; drop --no-batch")
     try:
-        rows = sweep(args.out, rpms, ds, fill=args.fill, restitution=args.restitution,
-                     load_class=args.load_class, excitation=args.excitation or default_excitation(),
-                     holes=args.holes, seeds=args.seeds, settle=args.settle, duration=args.duration,
-                     config=cfg, progress=not args.no_progress, batch=not args.no_batch,
-                     target_stderr=args.target_stderr, max_seeds=args.max_seeds)
+        with contextlib.ExitStack() as stack:
+            client = (stack.enter_context(cluster.connect(args.workers, args.scheduler, **flags))
+                      if distributed else None)
+            rows = sweep(args.out, rpms, ds, fill=args.fill, restitution=args.restitution,
+                         load_class=args.load_class,
+                         excitation=args.excitation or default_excitation(), holes=args.holes,
+                         seeds=args.seeds, settle=args.settle, duration=args.duration,
+                         config=cfg, progress=not args.no_progress, batch=not args.no_batch,
+                         target_stderr=args.target_stderr, max_seeds=args.max_seeds,
+                         client=client)
     except ValueError as e:
         name, _, rest = str(e).partition(":")
         flag = {"rpm": "--rpm", "diameters_mm": "--diameters-mm", "seeds": "--seeds",
@@ -125,4 +138,5 @@ def add_subparsers(subparsers) -> None:
     sw.add_argument("--no-batch", action="store_true",
                     help="case by case at each speed's own dt (default: each diameter's speeds as "
                          "one compiled batch, sharded over all JAX devices)")
+    add_cluster_arguments(sw)
     sw.set_defaults(func=run_sweep)

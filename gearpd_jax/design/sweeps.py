@@ -26,6 +26,7 @@ sweep goes on with the next diameter (a rerun of the sweep retries them).
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import math
 import os
@@ -100,7 +101,7 @@ def _header(path):
 def sweep(out_path, rpms, diameters_mm, *, fill=0.6, restitution=0.7, load_class=4,
           excitation="sine", holes=1, seeds=2, settle="auto", duration=0.01, config=None,
           progress=True, log=None, batch=True, devices=None, target_stderr=None,
-          max_seeds=32) -> list[dict]:
+          max_seeds=32, workers=None, scheduler=None, client=None) -> list[dict]:
     """Run the missing cases of ``rpms × diameters_mm`` and append them to ``out_path``.
 
     ``settle``: ``"auto"`` (each diameter's batch settles as long as the longest pilot over the
@@ -111,7 +112,10 @@ def sweep(out_path, rpms, diameters_mm, *, fill=0.6, restitution=0.7, load_class
     ``target_stderr``: None, or a relative standard error: a case whose ``stderr_per_cycle_J`` is
     above ``target_stderr`` × its mean is evaluated again with more seeds (0 … n−1 with n from
     1/√n scaling, at most ``max_seeds``; a new row, the ensemble re-run whole) until it meets
-    the target or has ``max_seeds`` (:func:`final_rows` keeps each case's largest ensemble).
+    the target or has ``max_seeds`` (:func:`final_rows` keeps each case's largest ensemble);
+    ``workers`` / ``scheduler`` / ``client``: run each diameter's batch as one task on a Dask
+    cluster (as :func:`gearpd_jax.design.cases.run_cases`; this process writes the rows, a
+    batch's as it ends, so a rerun resumes as before; the rows are the serial sweep's).
     Returns the rows computed in this call. Raises ``ValueError`` naming the argument on bad
     input (before anything is compiled)."""
     rpms = [float(r) for r in rpms]
@@ -142,44 +146,63 @@ def sweep(out_path, rpms, diameters_mm, *, fill=0.6, restitution=0.7, load_class
                               seeds=tuple(range(n)), settle=settle, duration=duration,
                               config=dict(config or {})) for r in rpms}
 
+    from gearpd_jax import cluster as _cluster  # noqa: PLC0415
     from gearpd_jax.outputs import check_out_file, exclusive_writer  # noqa: PLC0415
 
+    distributed = _cluster.check_options(workers, scheduler)
+    if client is not None and distributed:
+        raise ValueError("client: give a connected client or workers / scheduler, not both")
+    if (distributed or client is not None) and (not batch or devices is not None):
+        raise ValueError("workers: a sweep on a cluster runs each diameter's batch on one "
+                         "worker's own devices (batch=True, devices=None)")
     check_out_file(out_path, "sweep", flag="out_path")
     log = log or (lambda m: print(f"gearpd: {m}", file=sys.stderr))
-    with exclusive_writer(out_path, "out_path"):
-        rows = _sweep(out_path, rpms, diameters_mm, fill, restitution, load_class, excitation,
-                      holes, seeds, settle, duration, specs(seeds), progress, log, batch, devices)
-        if target_stderr is None:
-            return rows
-        mine = {(round(r, 9), round(d, 9)) for r in rpms for d in diameters_mm}
-        while True:
-            from gearpd_jax.design.tables import read_sweep_csv  # noqa: PLC0415
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(exclusive_writer(out_path, "out_path"))
+        if distributed:
+            client = stack.enter_context(_cluster.connect(workers, scheduler))
+        return _sweep_to_target(out_path, rpms, diameters_mm, fill, restitution, load_class,
+                                excitation, holes, seeds, settle, duration, specs, progress, log,
+                                batch, devices, client, target_stderr, max_seeds)
 
-            todo: dict = {}  # seeds -> {diameter: [rpm]}
-            for row in final_rows(read_sweep_csv(out_path)):
-                if (round(row["rpm"], 9), round(row["diameter_mm"], 9)) not in mine or not (
-                        row["fill"] == fill and row["restitution"] == restitution
-                        and int(row["load_class"]) == load_class):
-                    continue
-                n = int(row["seeds"])
-                mean, se = row.get("dissipated_per_cycle_J"), row.get("stderr_per_cycle_J")
-                if mean is None or se is None or not math.isfinite(mean) or n >= max_seeds:
-                    continue
-                rel = se / abs(mean) if mean else math.inf
-                if rel <= target_stderr:
-                    continue
-                need = math.ceil(n * (rel / target_stderr) ** 2) if math.isfinite(rel) else 2 * n
-                n2 = min(max_seeds, max(n + 1, need))
-                todo.setdefault(n2, {}).setdefault(row["diameter_mm"], []).append(row["rpm"])
-            if not todo:
-                return rows
-            for n2, by_d in todo.items():
-                for d, rs in by_d.items():
-                    log(f"d={d:g} mm at {', '.join(f'{r:g}' for r in rs)} rpm: s.e. above "
-                        f"{100 * target_stderr:g} % of the mean; re-running with {n2} seeds")
-                    rows += _sweep(out_path, rs, [d], fill, restitution, load_class, excitation,
-                                   holes, n2, settle, duration, specs(n2), progress, log, batch,
-                                   devices)
+
+def _sweep_to_target(out_path, rpms, diameters_mm, fill, restitution, load_class, excitation,
+                     holes, seeds, settle, duration, specs, progress, log, batch, devices, client,
+                     target_stderr, max_seeds) -> list[dict]:
+    rows = _sweep(out_path, rpms, diameters_mm, fill, restitution, load_class, excitation,
+                  holes, seeds, settle, duration, specs(seeds), progress, log, batch, devices,
+                  client)
+    if target_stderr is None:
+        return rows
+    mine = {(round(r, 9), round(d, 9)) for r in rpms for d in diameters_mm}
+    while True:
+        from gearpd_jax.design.tables import read_sweep_csv  # noqa: PLC0415
+
+        todo: dict = {}  # seeds -> {diameter: [rpm]}
+        for row in final_rows(read_sweep_csv(out_path)):
+            if (round(row["rpm"], 9), round(row["diameter_mm"], 9)) not in mine or not (
+                    row["fill"] == fill and row["restitution"] == restitution
+                    and int(row["load_class"]) == load_class):
+                continue
+            n = int(row["seeds"])
+            mean, se = row.get("dissipated_per_cycle_J"), row.get("stderr_per_cycle_J")
+            if mean is None or se is None or not math.isfinite(mean) or n >= max_seeds:
+                continue
+            rel = se / abs(mean) if mean else math.inf
+            if rel <= target_stderr:
+                continue
+            need = math.ceil(n * (rel / target_stderr) ** 2) if math.isfinite(rel) else 2 * n
+            n2 = min(max_seeds, max(n + 1, need))
+            todo.setdefault(n2, {}).setdefault(row["diameter_mm"], []).append(row["rpm"])
+        if not todo:
+            return rows
+        for n2, by_d in todo.items():
+            for d, rs in by_d.items():
+                log(f"d={d:g} mm at {', '.join(f'{r:g}' for r in rs)} rpm: s.e. above "
+                    f"{100 * target_stderr:g} % of the mean; re-running with {n2} seeds")
+                rows += _sweep(out_path, rs, [d], fill, restitution, load_class, excitation,
+                               holes, n2, settle, duration, specs(n2), progress, log, batch,
+                               devices, client)
 
 
 def final_rows(rows) -> list[dict]:
@@ -198,7 +221,7 @@ def final_rows(rows) -> list[dict]:
 
 
 def _sweep(out_path, rpms, diameters_mm, fill, restitution, load_class, excitation, holes, seeds,
-           settle, duration, specs, progress, log, batch, devices) -> list[dict]:
+           settle, duration, specs, progress, log, batch, devices, client=None) -> list[dict]:
     done = read_done(out_path)
     base = next(iter(specs.values())).config if specs else {}
     model = {k: base.get(k, v) for k, v in MODEL_DEFAULTS.items()}
@@ -239,40 +262,18 @@ def _sweep(out_path, rpms, diameters_mm, fill, restitution, load_class, excitati
             if bar is not None:
                 bar.update(len(done_rows))
 
-        if batch:
+        if batch and client is not None:
+            _batches_on_cluster(client, [(d, [row for row in cases if row["diameter_mm"] == d])
+                                         for d in diameters_mm], specs, rpms, fill, restitution,
+                                log, emit, bar)
+        elif batch:
             for d in diameters_mm:
                 todo = [row for row in cases if row["diameter_mm"] == d]
                 if not todo:
                     continue
                 if bar is not None:
                     bar.set_postfix(d=f"{d:g} mm", speeds=len(todo))
-                t0 = time.perf_counter()
-                spec = specs[todo[0]["rpm"]]
-                speeds = [row["rpm"] for row in todo]
-                try:
-                    settings = speed_settings(spec, rpms, (d, fill, restitution))
-                    try:
-                        ev: Any = evaluate_speeds(spec, speeds, d, fill, restitution,
-                                             settings=settings, devices=devices)
-                    except FloatingPointError as e:  # documented re-run, then give up loudly
-                        log(f"d={d:g} mm: {e}; re-running with 2x pair head-room and half the "
-                            f"cadence")
-                        retry = dict(settings, rebuild_every=rerun_cadence(settings["rebuild_every"]))
-                        sb = prepare_speeds(spec, speeds, [(d, fill, restitution)], settings=retry,
-                                            extra_capacity=RERUN_EXTRA_CAPACITY)
-                        ev = evaluate_speeds(spec, speeds, d, fill, restitution, settings=retry,
-                                             devices=devices, batch=sb)
-                except ValueError as e:  # the design cannot be set up (e.g. no sphere fits)
-                    log(f"d={d:g} mm skipped: {e}")
-                    emit([_failed_row(row, e, time.perf_counter() - t0) for row in todo])
-                    continue
-                except FloatingPointError as e:
-                    log(f"d={d:g} mm failed after the re-run: {e}")
-                    emit([_failed_row(row, e, time.perf_counter() - t0, "failed")
-                          for row in todo])
-                    continue
-                wall = (time.perf_counter() - t0) / len(todo)
-                emit([_result_row(row, ev, k, wall) for k, row in enumerate(todo)])
+                emit(_batch_rows(d, todo, specs, rpms, fill, restitution, devices, log))
         else:
             for row in cases:
                 t0 = time.perf_counter()
@@ -286,3 +287,60 @@ def _sweep(out_path, rpms, diameters_mm, fill, restitution, load_class, excitati
     if bar is not None:
         bar.close()
     return rows
+
+
+def _batch_rows(d, todo, specs, rpms, fill, restitution, devices, log) -> list[dict]:
+    """The rows of one diameter's missing speeds ``todo``, evaluated as one batch (with the
+    documented re-run on a tripped health flag; failed or infeasible rows say so)."""
+    t0 = time.perf_counter()
+    spec = specs[todo[0]["rpm"]]
+    speeds = [row["rpm"] for row in todo]
+    try:
+        settings = speed_settings(spec, rpms, (d, fill, restitution))
+        try:
+            ev: Any = evaluate_speeds(spec, speeds, d, fill, restitution, settings=settings,
+                                      devices=devices)
+        except FloatingPointError as e:  # documented re-run, then give up loudly
+            log(f"d={d:g} mm: {e}; re-running with 2x pair head-room and half the cadence")
+            retry = dict(settings, rebuild_every=rerun_cadence(settings["rebuild_every"]))
+            sb = prepare_speeds(spec, speeds, [(d, fill, restitution)], settings=retry,
+                                extra_capacity=RERUN_EXTRA_CAPACITY)
+            ev = evaluate_speeds(spec, speeds, d, fill, restitution, settings=retry,
+                                 devices=devices, batch=sb)
+    except ValueError as e:  # the design cannot be set up (e.g. no sphere fits)
+        log(f"d={d:g} mm skipped: {e}")
+        return [_failed_row(row, e, time.perf_counter() - t0) for row in todo]
+    except FloatingPointError as e:
+        log(f"d={d:g} mm failed after the re-run: {e}")
+        return [_failed_row(row, e, time.perf_counter() - t0, "failed") for row in todo]
+    wall = (time.perf_counter() - t0) / len(todo)
+    return [_result_row(row, ev, k, wall) for k, row in enumerate(todo)]
+
+
+def _batch_task(item, *, x64, specs, rpms, fill, restitution):
+    """A worker's task: one diameter's batch (:func:`_batch_rows` on the worker's own
+    devices), with the messages it logged."""
+    from gearpd_jax.cluster import worker_setup  # noqa: PLC0415
+
+    worker_setup(x64)
+    d, todo = item
+    msgs: list = []
+    return _batch_rows(d, todo, specs, rpms, fill, restitution, None, msgs.append), msgs
+
+
+def _batches_on_cluster(client, items, specs, rpms, fill, restitution, log, emit, bar) -> None:
+    """Each diameter's batch as one task; this process writes each batch's rows as it ends."""
+    import jax  # noqa: PLC0415
+
+    from gearpd_jax.cluster import as_completed  # noqa: PLC0415
+
+    items = [(d, todo) for d, todo in items if todo]
+    for i, (rows, msgs) in as_completed(client, _batch_task, items,
+                                        x64=bool(jax.config.read("jax_enable_x64")),
+                                        specs=specs, rpms=rpms, fill=fill,
+                                        restitution=restitution):
+        for m in msgs:
+            log(m)
+        if bar is not None:
+            bar.set_postfix(d=f"{items[i][0]:g} mm", speeds=len(rows))
+        emit(rows)
