@@ -24,8 +24,14 @@ evaluated (e.g. the box search staying on a corner, or another start arriving th
 again: the estimate is reused (the model is deterministic for a given ensemble), logged with
 ``"cached": true`` and cost 0.
 
-An iterate the model cannot evaluate (the packing generator cannot place that many particles)
-ends its start, logged with its reason.
+An iterate the model cannot evaluate ends its start, logged with its reason. An iterate whose
+count is capped (ψ asks for more spheres of that size than the packing generator places in the
+hole: the design path then runs the capped count, a different and looser design, and its
+gradient sees neither the cap nor the objective's drop at each step down in count) is rejected:
+logged with ``status = "capped: rejected, step halved"``, never the reported optimum, and the
+search goes back half way from the last iterate that packs, and every later Adam step of that
+start is halved once more per rejection (so it closes in on the largest design that packs
+instead of stepping across the cap again). A start that is capped ends that start.
 
 Convergence (per start): the largest step in the search coordinate (``u`` or ``z``, after the
 projection) below ``tol_u`` for ``patience`` iterates in a row (a box iterate pinned on a bound by
@@ -154,6 +160,8 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
             opt = optax.adam(learning_rate)
             state = opt.init(u)
             calm = quiet = 0
+            u_ok = None  # the last iterate whose count packs
+            shrink = 1.0  # halved at each rejected (capped) iterate: the steps close in on the cap
             it = -1
             for it in range(steps):
                 design = dict(s0)
@@ -187,6 +195,26 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
                     row["stencil"] = dict(zip(vary, stencil))
                 if cached:
                     row["cached"] = True
+                if getattr(est, "capped", False):
+                    # More spheres than the hole holds at this fill: not the design asked for.
+                    # Back to half way from the last iterate that packs.
+                    row["status"] = ("capped: rejected, step halved" if u_ok is not None else
+                                     "stopped: the start asks for more spheres than the hole "
+                                     "holds at its fill (capped)")
+                    emit(row)
+                    if bar is not None:
+                        bar.update(1)
+                    if u_ok is None:
+                        break
+                    moved = float(jnp.max(jnp.abs(u - u_ok))) / 2
+                    u = u_ok + 0.5 * (u - u_ok)
+                    shrink *= 0.5
+                    calm = calm + 1 if moved < tol_u else 0
+                    if calm >= patience:
+                        any_converged = True
+                        break
+                    continue
+                u_ok = u
                 emit(row)
                 if best is None or est.value > best[0]:
                     best = (est.value, design, est)
@@ -199,7 +227,7 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
                 else:
                     quiet = 0
                 updates, state = opt.update(jnp.asarray(g_u), state, u)
-                new_u = optax.apply_updates(u, updates)
+                new_u = optax.apply_updates(u, shrink * updates)
                 if transform == "box":
                     # projection onto the box; within SNAP of a bound counts as on it (Adam's eps
                     # makes a step of exactly the distance to the bound fall short by ~1e-8)

@@ -409,3 +409,29 @@ def test_evaluate_to_target_grows_the_ensemble(monkeypatch):
     assert len(ev.per_seed_J) == 4  # met at once
     ev = design.evaluate_to_target(spec, 3, 0.6, 0.7, target_stderr=0.01, max_seeds=10)
     assert len(ev.per_seed_J) == 10
+
+
+def _capped_estimate(name, spec, x, vary, **_):
+    """Dissipation rising with d, and every design above 7 mm capped (ψ 0.6 does not pack)."""
+    import numpy as np
+
+    d = x[0]
+    return GradientEstimate(1e-4 * d, np.array([1e-4]), np.array([1e-9]), 3.0, name, tuple(vary),
+                            ("central",), 1e-9, capped=d > 7.0)
+
+
+def test_search_rejects_capped_iterates_and_closes_in_on_the_cap(monkeypatch):
+    monkeypatch.setattr(search_mod, "estimate_gradient", _capped_estimate)
+    spec = DesignSpec(excitation="sine")
+    res = search_mod.search(spec, {"diameter": 5.0, "fill": 0.6, "restitution": 0.7},
+                            steps=20, progress=False)
+    rows = [r for r in res.log if "objective" in r]
+    rejected = [r for r in rows if r.get("status", "").startswith("capped: rejected")]
+    assert rejected and all(r["design"]["diameter"] > 7.0 for r in rejected)
+    assert all(r["design"]["diameter"] <= 7.0 for r in rows if r not in rejected)
+    # the reported optimum packs and sits just below the cap (halved steps close in on it)
+    assert 6.8 < res.design["diameter"] <= 7.0 and res.converged
+    capped_start = search_mod.search(spec, {"diameter": 8.0, "fill": 0.6, "restitution": 0.7},
+                                     steps=5, progress=False, starts=2)
+    assert capped_start.log[0]["status"].startswith("stopped: the start asks for more spheres")
+    assert capped_start.design["diameter"] <= 7.0  # the second start (mid-range) packs

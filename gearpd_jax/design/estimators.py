@@ -52,6 +52,7 @@ from gearpd_jax.design.objective import (
     DesignSpec,
     Prepared,
     check_bad,
+    counts,
     design_model,
     ensemble_dissipation,
     jitted_ensemble,
@@ -79,7 +80,9 @@ class GradientEstimate(NamedTuple):
     ``value_stderr`` the standard error of ``value`` over the ensemble (NaN where not known);
     ``samples`` (S, k) the per-member gradients whose mean ``grad`` is (``fd``, ``windowed``:
     one row per packing seed; ``None`` for the others) — for bootstrap or sub-ensemble studies;
-    ``settle_s`` the settle the ensemble ran, s (``"auto"`` resolved by the stencil's pilot)."""
+    ``settle_s`` the settle the ensemble ran, s (``"auto"`` resolved by the stencil's pilot);
+    ``capped``: the centre design asks for more spheres than the packing generator places in the
+    hole, so its stencil ran the capped count (:func:`gearpd_jax.design.objective.counts`)."""
 
     value: float
     grad: np.ndarray
@@ -91,6 +94,13 @@ class GradientEstimate(NamedTuple):
     value_stderr: float = float("nan")
     samples: np.ndarray | None = None
     settle_s: float = float("nan")
+    capped: bool = False
+
+
+def _capped(prep: Prepared, x) -> bool:
+    if not math.isfinite(getattr(prep, "n_cap", math.inf)):  # every count of the stencil packs
+        return False
+    return bool(counts(prep, float(x[0]), float(x[1]))[2])
 
 
 def _design_tuple(x):
@@ -168,7 +178,7 @@ def _autodiff(spec, x, vary, mode, prep=None):
     check_bad(bad, f"{mode} gradient")
     cost = elapsed / _forward_time(prep, x)
     return GradientEstimate(float(val), np.asarray(g), np.full(len(vary), np.nan), cost, mode, tuple(vary),
-                            settle_s=prep.settle_s)
+                            settle_s=prep.settle_s, capped=_capped(prep, x))
 
 
 def _stencil_eval(spec, designs, n_slots=None):
@@ -227,7 +237,7 @@ def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL):
     return GradientEstimate(float(tot[0].mean()), np.asarray(g), np.asarray(se),
                             float(len(designs)), "fd", tuple(vary),
                             tuple(p[1] for p in plan), _se_mean(tot[0]), np.stack(per_seed, axis=1),
-                            prep.settle_s)
+                            prep.settle_s, _capped(prep, x))
 
 
 def _spsa(spec, x, vary, c_rel=DEFAULT_STEP_REL, directions=4, seed=0):
@@ -262,7 +272,8 @@ def _spsa(spec, x, vary, c_rel=DEFAULT_STEP_REL, directions=4, seed=0):
     se = samples.std(axis=0, ddof=1) / math.sqrt(directions) if directions > 1 else np.full(len(vary), np.nan)
     stencil = tuple(s if s != "central" else ("one-sided" if one_sided else "central") for s in sides)
     return GradientEstimate(float(tot[0]), samples.mean(axis=0), se, float(len(designs)), "spsa",
-                            tuple(vary), stencil, _se_mean(seeds_tot[0]), settle_s=prep.settle_s)
+                            tuple(vary), stencil, _se_mean(seeds_tot[0]), settle_s=prep.settle_s,
+                            capped=_capped(prep, x))
 
 
 def settled_states(prep: Prepared, x):
@@ -328,7 +339,8 @@ def _windowed(spec, x, vary, window_blocks=10, windows=4, prep=None):
     se = g_seed.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.full(len(vary), np.nan)
     cost = elapsed / _forward_time(prep, x)
     return GradientEstimate(value, g_seed.mean(axis=0), se, cost, "windowed", tuple(vary),
-                            samples=np.asarray(g_seed), settle_s=prep.settle_s)
+                            samples=np.asarray(g_seed), settle_s=prep.settle_s,
+                            capped=_capped(prep, x))
 
 
 def estimate_gradient(name: str, spec: DesignSpec, x, vary=("diameter",), **options) -> GradientEstimate:
