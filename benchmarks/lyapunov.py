@@ -25,18 +25,19 @@ from gearpd_jax.outputs import check_result_file
 setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
 
 
-def run_case(d_mm: float, excitation: str, k: int, renorms: int, transient: int, settle: float):
+def run_case(d_mm: float, excitation: str, k: int, renorms: int, transient: int, settle: float,
+             seed: int = 0):
     import gearpd_jax as gp
     from gearpd_jax.design.lyapunov import dem_lyapunov
 
     cfg = gp.SimulationConfig(diameter_mm=d_mm, excitation=excitation, sine_accel=500.0,
-                              sine_freq=240.0, settle=settle, duration=0.002)
+                              sine_freq=240.0, settle=settle, duration=0.002, seed=seed)
     res = gp.simulate(cfg, progress=False, log=lambda m: None)
     settled = float(res.summary["settle_s"])
     t0 = time.perf_counter()
     r = dem_lyapunov(res.model, res.state, k, 1, renorms, transient=transient)
     marks = [int(f * renorms) - 1 for f in (0.2, 0.4, 0.6, 0.8, 1.0)]
-    return {"diameter_mm": d_mm, "excitation": excitation, "rpm": cfg.rpm,
+    return {"diameter_mm": d_mm, "excitation": excitation, "seed": seed, "rpm": cfg.rpm,
             "load_class": cfg.load_class, "n_particles": res.model.n, "k": k,
             "settle": settle, "settle_s": settled,
             "settle_capped": res.summary.get("settle_capped"), "window_s": r.time, "dt_s": float(res.model.dt),
@@ -50,7 +51,8 @@ def run_case(d_mm: float, excitation: str, k: int, renorms: int, transient: int,
 
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--cases", default="5:gear,5:sine", help="d_mm:excitation, comma-separated")
+    p.add_argument("--cases", default="5:gear,5:sine",
+                   help="d_mm:excitation[:seed], comma-separated (seed of the packing, default 0)")
     p.add_argument("--k", type=int, default=4)
     p.add_argument("--renorms", type=int, default=4000)
     p.add_argument("--transient", type=int, default=100)
@@ -66,8 +68,9 @@ def main(argv=None):
         p.error(str(err))
     rows = []
     for item in a.cases.split(","):
-        d, exc = item.split(":")
-        row = run_case(float(d), exc, a.k, a.renorms, a.transient, a.settle)
+        d, exc, *seed = item.split(":")
+        row = run_case(float(d), exc, a.k, a.renorms, a.transient, a.settle,
+                       int(seed[0]) if seed else 0)
         rows.append(row)
         print(json.dumps({k: row[k] for k in ("diameter_mm", "excitation", "n_particles",
                                               "window_s", "exponents_per_s", "n_positive",

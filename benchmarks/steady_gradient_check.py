@@ -38,8 +38,14 @@ def main(argv=None) -> int:
     p.add_argument("--diameters-mm", default="5")
     p.add_argument("--vary", default="restitution")
     p.add_argument("--seeds", type=int, default=8)
+    p.add_argument("--fill", type=float, default=0.6,
+                   help="filling rate ψ (a value giving a whole count has no partial slot)")
     p.add_argument("--rpm", type=float, default=600.0)
     p.add_argument("--duration", type=float, default=0.1, help="measured window, s")
+    p.add_argument("--window-scan", default=None, metavar="B1,B2,…",
+                   help="instead of the three estimators: the windowed tangent over one window "
+                        "of each of these many pair-list blocks from the settled state (how the "
+                        "parameter tangent grows with the horizon)")
     p.add_argument("--out", default=os.path.join(
         os.path.dirname(__file__), "results", f"steady_gradient_check_{datetime.date.today()}.json"))
     a = p.parse_args(argv)
@@ -54,15 +60,20 @@ def main(argv=None) -> int:
     rows: list = []
     for d in (float(v) for v in a.diameters_mm.split(",")):
         spec0 = DesignSpec(rpm=a.rpm, seeds=tuple(range(a.seeds)), duration=a.duration)
-        x = (d, 0.6, 0.7)
+        x = (d, a.fill, 0.7)
         settle = pilot_settle(spec0, x)  # one settle for every estimator: like with like
         spec = DesignSpec(rpm=a.rpm, seeds=spec0.seeds, duration=a.duration, settle=settle)
         meas_blocks = prepare(spec, [x]).meas_blocks
-        for name, opts in (("fd", {}), ("windowed", {"window_blocks": meas_blocks, "windows": 1}),
-                           ("windowed", {})):
+        runs = [("fd", {}), ("windowed", {"window_blocks": meas_blocks, "windows": 1}),
+                ("windowed", {})]
+        if a.window_scan:
+            runs = [("windowed", {"window_blocks": int(b), "windows": 1})
+                    for b in a.window_scan.split(",")]
+        for name, opts in runs:
             t0 = time.perf_counter()
             est = estimate_gradient(name, spec, x, vary, **opts)
-            row = {"diameter_mm": d, "rpm": a.rpm, "estimator": name, "options": opts,
+            row = {"diameter_mm": d, "fill": a.fill, "rpm": a.rpm, "estimator": name,
+                   "options": opts,
                    "seeds": a.seeds, "settle_s": settle, "duration_s": a.duration,
                    "value_J_per_cycle": est.value, "value_stderr": est.value_stderr,
                    "vary": list(vary), "grad": [float(g) for g in est.grad],

@@ -11,13 +11,14 @@ over ``--devices`` host devices (``XLA_FLAGS=--xla_force_host_platform_device_co
 core), and writes the CSVs and ``benchmarks/results/study.json`` (wall time per part, total).
 Resumable (the CSVs are): a rerun computes only what is missing.
 
-    python benchmarks/study.py [--devices 2] [--out-dir DIR] [--json FILE]
+    python benchmarks/study.py [--devices 2 | --workers 2 | --scheduler ADDR] [--out-dir DIR] [--json FILE]
                                [--seeds 2] [--settle auto] [--duration 0.1] [--diameters-mm 1:9:1]
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import platform
@@ -50,7 +51,20 @@ def main():
     ap.add_argument("--diameters-mm", default="1:9:1")
     ap.add_argument("--load-classes", default="1,2,3,5,6,7")
     ap.add_argument("--rpms", default="200:1200:200")
+    ap.add_argument("--workers", type=int, default=None,
+                    help="run each diameter's batch on a local Dask cluster of N single-threaded "
+                         "workers instead of sharding it over --devices (gearpd_jax.cluster)")
+    ap.add_argument("--scheduler", default=None, help="or on the Dask cluster at this address")
     a = ap.parse_args()
+    from gearpd_jax import cluster
+
+    try:
+        distributed = cluster.check_options(a.workers, a.scheduler, workers_flag="--workers",
+                                            scheduler_flag="--scheduler")
+    except ValueError as err:
+        ap.error(str(err))
+    if distributed:
+        a.devices = 1  # each worker is one single-threaded process with one host device
     if a.devices > 1:
         flags = os.environ.get("XLA_FLAGS", "")
         os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={a.devices}".strip()
@@ -69,15 +83,20 @@ def main():
             "cpus": os.cpu_count(), "devices": len(jax.devices()), "jax": jax.__version__,
             "native_kernel": _native.available(), "seeds": a.seeds, "settle_s": a.settle,
             "duration_s": a.duration, "diameters_mm": ds, "load_average_start": os.getloadavg()[0]}
+    meta.update(workers=a.workers, scheduler=a.scheduler)
     timings = []
-    for name, rpms, lc in parts:
-        t0 = time.perf_counter()
-        c0 = time.process_time()
-        rows = sweep(os.path.join(a.out_dir, f"{name}.csv"), rpms, ds, load_class=lc,
-                     excitation="gear", seeds=a.seeds, settle=a.settle, duration=a.duration)
-        timings.append({"part": name, "cases": len(rows), "wall_s": time.perf_counter() - t0,
-                        "cpu_s": time.process_time() - c0, "load_average": os.getloadavg()[0]})
-        print(json.dumps(timings[-1]), flush=True)
+    with contextlib.ExitStack() as stack:
+        client = (stack.enter_context(cluster.connect(a.workers, a.scheduler))
+                  if distributed else None)
+        for name, rpms, lc in parts:
+            t0 = time.perf_counter()
+            c0 = time.process_time()
+            rows = sweep(os.path.join(a.out_dir, f"{name}.csv"), rpms, ds, load_class=lc,
+                         excitation="gear", seeds=a.seeds, settle=a.settle, duration=a.duration,
+                         client=client)
+            timings.append({"part": name, "cases": len(rows), "wall_s": time.perf_counter() - t0,
+                            "cpu_s": time.process_time() - c0, "load_average": os.getloadavg()[0]})
+            print(json.dumps(timings[-1]), flush=True)
     total = time.perf_counter() - t_start
     out = {"meta": meta, "parts": timings, "total_wall_s": total,
            "cases": sum(t["cases"] for t in timings)}
