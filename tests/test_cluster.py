@@ -55,6 +55,7 @@ def client():
 _SPEC_CONFIG = dict(hole_depth_mm=10.0, sine_freq=1000.0, sine_accel=500.0)
 
 
+@pytest.mark.slow  # 40 s (run with -m slow)
 def test_sweep_on_a_cluster_writes_the_serial_sweeps_rows(tmp_path, client):
     from gearpd_jax.design.sweeps import sweep
     from gearpd_jax.design.tables import read_sweep_csv
@@ -91,6 +92,7 @@ def test_bruteforce_grid_on_a_cluster_equals_the_serial_grid(client):
         {k: v for k, v in r.items() if k not in drop} for r in serial["curve"]]
 
 
+@pytest.mark.slow  # 35 s (run with -m slow)
 def test_a_worker_killed_mid_case_costs_a_rerun_not_a_row(tmp_path, client):
     cfgs = [_BASE.replace(seed=s) for s in range(6)]
     out = tmp_path / "rows.jsonl"
