@@ -2,6 +2,7 @@
 continuity of the ensemble objective in the filling rate."""
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -164,3 +165,25 @@ def test_the_windows_last_block_is_skin_checked():
     moving = eqx.tree_at(lambda st: st.vel, rest, jnp.zeros_like(rest.vel).at[:, 0].set(v))
     _, res = D.measure_member(model, moving, 1)
     assert int(res.bad) & 2
+
+
+@pytest.mark.parametrize("kernel", ["auto", "jax"])
+def test_design_path_runs_in_float32_and_agrees_with_float64(kernel, monkeypatch):
+    """precision=32 in the design path: every leaf stays float32 (a float64 design vector
+    promoted the radii, which broke the native kernel's operand types and the JAX rollout's
+    carry); over 4 ms the ensemble objective agrees with float64 to float32's accuracy, amplified
+    by the bed's chaos (2 %)."""
+    monkeypatch.setenv("GEARPD_KERNEL", kernel)
+    cfg = {"hole_depth_mm": 10.0, "sine_freq": 1000.0, "sine_accel": 500.0}
+    vals = {}
+    for prec in (64, 32):
+        spec = D.DesignSpec(excitation="sine", seeds=(0, 1), settle=2e-3, duration=2e-3,
+                            config=dict(cfg, precision=prec))
+        prep = D.prepare(spec, [(5.0, 0.6, 0.7)])
+        assert prep.model.radius.dtype == (jnp.float32 if prec == 32 else jnp.float64)
+        model = D.design_model(prep, jnp.asarray((5.0, 0.6, 0.7)), 0.0)
+        assert {leaf.dtype for leaf in jax.tree.leaves(model)
+                if jnp.issubdtype(leaf.dtype, jnp.floating)} == {prep.model.radius.dtype}
+        vals[prec] = D.evaluate_design(spec, 5.0, 0.6, 0.7, prep=prep).dissipated_per_cycle_J
+    assert vals[64] > 0
+    assert vals[32] == pytest.approx(vals[64], rel=0.02)

@@ -411,11 +411,13 @@ def effective_count(prep: Prepared, diameter_m, fill):
 def design_model(prep: Prepared, x, angle):
     """The Model of design ``x = (d_mm, fill, e[, mu])`` (arrays, differentiable) in the hole at
     ``angle``; radius d/2, occupancy from the continuous count (capped, see :func:`prepare`)."""
-    d = x[0] * 1e-3
-    n_cont = effective_count(prep, d, x[1])
     base = prep.model
     n = base.n
     dtype = base.radius.dtype
+    # the design vector may be float64 (the host's) while the model is float32: cast, so that no
+    # leaf of the member's Model or State is promoted (the rollout's carry keeps its types)
+    d = jnp.asarray(x[0], dtype) * 1e-3
+    n_cont = effective_count(prep, d, jnp.asarray(x[1], dtype))
     radius = jnp.full((n,), 0.5, dtype) * d
     model = eqx.tree_at(lambda mm: (mm.radius, mm.restitution, mm.cavity.angle),
                         base, (radius, jnp.asarray(x[2], dtype), jnp.asarray(angle, dtype)))
