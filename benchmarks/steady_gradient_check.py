@@ -1,12 +1,13 @@
-"""Is the engine's pathwise tangent the derivative of the long-window mean where the bed is not
-chaotic? A check at steady state, against the ensemble finite difference on the same packings.
+"""Is the engine's pathwise tangent the derivative of the long-window mean at steady state? A
+check against the ensemble finite difference on the same packings.
 
-The Lyapunov spectrum (benchmarks/lyapunov.py) finds the settled 4-5 mm beds under the gear
-neutral (leading exponent about -1 to -5 1/s) and the 3 mm bed chaotic (about +1 100 1/s). Where
-nothing grows, a tangent over the whole measured window should stay bounded, and what is left
-of the windowed estimator's bias is what it ignores: how the design moves the settled state the
-window starts from. The restitution e is the design variable that changes no geometry (no
-resized spheres, no new overlaps at the window start), so it isolates that question.
+Settled beds are locked (a neutral Lyapunov spectrum: seed 0's 4-5 mm beds) or rattling (about
++800 to +2 100 1/s: other 5 mm seeds, 3 and 2 mm; benchmarks/lyapunov.py). Where nothing grows,
+a tangent over the whole measured window stays bounded, and what is left of the windowed
+estimator's bias is what it ignores: how the design moves the settled state the window starts
+from. The restitution e is the design variable that changes no geometry (no resized spheres, no
+new overlaps at the window start), so it isolates that question. ``--window-scan`` measures how
+the parameter tangent grows with the window instead.
 
 For each diameter: ``fd`` (central, 5 % step, common packings; each side settles on its own) and
 ``windowed`` with one window over the whole measured window and with the default 4 windows of

@@ -18,7 +18,6 @@ Resumable (the CSVs are): a rerun computes only what is missing.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import os
 import platform
@@ -85,9 +84,7 @@ def main():
             "duration_s": a.duration, "diameters_mm": ds, "load_average_start": os.getloadavg()[0]}
     meta.update(workers=a.workers, scheduler=a.scheduler)
     timings = []
-    with contextlib.ExitStack() as stack:
-        client = (stack.enter_context(cluster.connect(a.workers, a.scheduler))
-                  if distributed else None)
+    with cluster.connect(a.workers, a.scheduler) as client:
         for name, rpms, lc in parts:
             t0 = time.perf_counter()
             c0 = time.process_time()

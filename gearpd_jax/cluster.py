@@ -57,16 +57,25 @@ def check_options(workers=None, scheduler=None, *, workers_flag: str = "workers"
 
 
 @contextlib.contextmanager
-def connect(workers=None, scheduler=None, *, workers_flag: str = "workers",
+def connect(workers=None, scheduler=None, *, client=None, workers_flag: str = "workers",
             scheduler_flag: str = "scheduler"):
     """A ``distributed.Client``: on a new ``LocalCluster`` of ``workers`` single-threaded
-    processes (closed on exit), or on the cluster at ``scheduler`` (left running on exit).
+    processes (closed on exit), or on the cluster at ``scheduler`` (left running on exit), or the
+    caller's connected ``client`` (left open); None when none of the three is given (the caller
+    runs its cases itself).
 
     Raises:
-        ValueError: as :func:`check_options`, or ``scheduler`` unreachable within
-            :data:`CONNECT_TIMEOUT_S` seconds (naming the option and the address).
+        ValueError: as :func:`check_options`, ``client`` given with ``workers`` or
+            ``scheduler``, or ``scheduler`` unreachable within :data:`CONNECT_TIMEOUT_S` seconds
+            (naming the option and the address).
     """
-    check_options(workers, scheduler, workers_flag=workers_flag, scheduler_flag=scheduler_flag)
+    wanted = check_options(workers, scheduler, workers_flag=workers_flag,
+                           scheduler_flag=scheduler_flag)
+    if client is not None or not wanted:
+        if client is not None and wanted:
+            raise ValueError("client: give a connected client or workers / scheduler, not both")
+        yield client
+        return
     from distributed import Client, LocalCluster  # noqa: PLC0415 (optional dependency)
 
     cluster = None

@@ -145,7 +145,10 @@ MAX_REBUILD_EVERY = 100  # the longest pair-list cadence build() picks, steps
 TABLE_MARGIN_STEPS = 25000  # steps a gear table covers beyond settle + duration (> a chunk)
 
 
-def make_excitation(cfg: SimulationConfig, t_end: float) -> AbstractExcitation:
+def make_excitation(cfg: SimulationConfig, t_end: float,
+                    table_dt: float | None = None) -> AbstractExcitation:
+    """The excitation of ``cfg`` covering DEM times [0, ``t_end``] s; for the gear, its
+    kinematics table on a ``table_dt`` grid (s; None: the default spacing)."""
     omega = rpm_to_rad_s(cfg.rpm)
     if cfg.excitation == "none":
         return ConstantSpeed(omega)
@@ -161,7 +164,7 @@ def make_excitation(cfg: SimulationConfig, t_end: float) -> AbstractExcitation:
         exc = make_gear_excitation(cfg.rpm, cfg.load_class, t_end, preset=cfg.gear_preset,
                                    pitch_radius=cfg.hole_radius_mm * 1e-3,
                                    hole_diameter=cfg.hole_diameter_mm * 1e-3,
-                                   hole_depth=cfg.hole_depth_mm * 1e-3)
+                                   hole_depth=cfg.hole_depth_mm * 1e-3, dt=table_dt)
         return jax.tree.map(np.asarray, exc)
 
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
 import json
 import math
 import os
@@ -232,9 +231,8 @@ def run(args) -> dict:
                               target_stderr=target)
     if args.compare_bruteforce:
         t_bf = time.perf_counter()
-        with contextlib.ExitStack() as stack:
-            client = (stack.enter_context(cluster.connect(args.workers, args.scheduler, **flags))
-                      if distributed else None)
+        with cluster.connect(getattr(args, "workers", None), getattr(args, "scheduler", None),
+                             **flags) as client:
             bf = bruteforce(spec, start, grid, grid_fill, progress=not args.no_progress,
                             restitutions=grid_rest, target_stderr=target, max_seeds=max_seeds,
                             client=client)

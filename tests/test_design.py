@@ -169,10 +169,10 @@ def test_the_windows_last_block_is_skin_checked():
 
 @pytest.mark.parametrize("kernel", ["auto", "jax"])
 def test_design_path_runs_in_float32_and_agrees_with_float64(kernel, monkeypatch):
-    """precision=32 in the design path: every leaf stays float32 (a float64 design vector
-    promoted the radii, which broke the native kernel's operand types and the JAX rollout's
-    carry); over 4 ms the ensemble objective agrees with float64 to float32's accuracy, amplified
-    by the bed's chaos (2 %)."""
+    """precision=32 in the design path: every floating leaf of a member's Model is float32 even
+    though the design vector is float64 (the native kernel's operands and the JAX rollout's scan
+    carry need one type); over 4 ms the ensemble objective agrees with float64 to float32's
+    accuracy, amplified by the bed's chaos (2 %)."""
     monkeypatch.setenv("GEARPD_KERNEL", kernel)
     cfg = {"hole_depth_mm": 10.0, "sine_freq": 1000.0, "sine_accel": 500.0}
     vals = {}

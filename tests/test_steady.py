@@ -200,8 +200,8 @@ def test_a_start_bed_of_another_case_is_refused_naming_start():
 
 def test_design_path_pilot_settles_the_capped_bed_when_the_count_does_not_pack():
     """ψ 0.6 of 8 mm spheres asks for 2 in a 15 × 10 mm hole, where one fits: the design path
-    caps the count at what packs, and its settle pilot settles that capped bed instead of
-    stopping the search with the packing generator's error."""
+    caps the count at what packs, and its settle pilot settles that capped bed (the packing
+    generator's error is for simulate, where the count is what was asked for)."""
     from gearpd_jax.dem.packing import densest_count
     from gearpd_jax.design import objective as D
 

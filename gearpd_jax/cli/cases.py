@@ -9,7 +9,6 @@ de.jsonl --plot de.png``.
 
 from __future__ import annotations
 
-import contextlib
 import itertools
 import sys
 
@@ -175,11 +174,9 @@ def run_cases_cmd(args) -> int:
     from gearpd_jax.design.cases import ensemble_stats, read_cases, run_cases
 
     flags = dict(workers_flag="--workers", scheduler_flag="--scheduler")
-    distributed = cluster.check_options(args.workers, args.scheduler, **flags)
+    cluster.check_options(args.workers, args.scheduler, **flags)
     print(f"gearpd: {len(configs)} case(s) → {args.out}", file=sys.stderr)
-    with contextlib.ExitStack() as stack:
-        client = (stack.enter_context(cluster.connect(args.workers, args.scheduler, **flags))
-                  if distributed else None)
+    with cluster.connect(args.workers, args.scheduler, **flags) as client:
         rows = run_cases(configs, out=args.out, progress=not args.no_progress,
                          history=(lambda c: True) if args.history else None,
                          share_settle=args.share_settle, target_stderr=args.target_stderr,

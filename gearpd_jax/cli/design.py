@@ -3,7 +3,6 @@
 
 from __future__ import annotations
 
-import contextlib
 import sys
 
 from gearpd_jax import cluster
@@ -38,9 +37,7 @@ def run_sweep(args) -> int:
         raise ValueError("--workers: a sweep on a cluster runs each diameter's speeds as one "
                          "batch; drop --no-batch")
     try:
-        with contextlib.ExitStack() as stack:
-            client = (stack.enter_context(cluster.connect(args.workers, args.scheduler, **flags))
-                      if distributed else None)
+        with cluster.connect(args.workers, args.scheduler, **flags) as client:
             rows = sweep(args.out, rpms, ds, fill=args.fill, restitution=args.restitution,
                          load_class=args.load_class,
                          excitation=args.excitation or default_excitation(), holes=args.holes,

@@ -176,9 +176,7 @@ def run_cases(configs, *, out=None, tags=None, history=None, progress: bool = Tr
         raise ValueError(f"max_seeds: expected a positive integer, got {max_seeds!r}")
     from gearpd_jax import cluster as _cluster  # noqa: PLC0415
 
-    distributed = _cluster.check_options(workers, scheduler)
-    if client is not None and distributed:
-        raise ValueError("client: give a connected client or workers / scheduler, not both")
+    _cluster.check_options(workers, scheduler)
     log = log or (lambda msg: print(f"gearpd: {msg}", file=sys.stderr))
     with contextlib.ExitStack() as stack:
         if out is not None:
@@ -188,8 +186,7 @@ def run_cases(configs, *, out=None, tags=None, history=None, progress: bool = Tr
                 os.makedirs(os.path.dirname(str(out)), exist_ok=True)
             check_out_file(out, "cases", flag="out")
             stack.enter_context(exclusive_writer(out, "out"))
-        if distributed:
-            client = stack.enter_context(_cluster.connect(workers, scheduler))
+        client = stack.enter_context(_cluster.connect(workers, scheduler, client=client))
 
         def run(cs, ts):
             return _run(cs, out, ts, history, progress, log, share_settle, simulate_kw, client)

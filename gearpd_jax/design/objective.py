@@ -53,7 +53,13 @@ from gearpd_jax.dem.integrate import shifted
 from gearpd_jax.dem.packing import _fcc_sites, densest_count, random_packing
 from gearpd_jax.gear.paper import mesh_period
 from gearpd_jax.rollout import initial_state, resolve_backend, run_blocks
-from gearpd_jax.simulation import MAX_REBUILD_EVERY, allocate_pairs, build, simulate
+from gearpd_jax.simulation import (
+    MAX_REBUILD_EVERY,
+    allocate_pairs,
+    build,
+    make_excitation,
+    simulate,
+)
 from gearpd_jax.steady import cycle_time, per_cycle_series, revolution_cycles, stationarity
 
 #: Bounds of the design variables (physical units: mm, -, -, -).
@@ -247,7 +253,7 @@ def _capped_config(cfg: SimulationConfig) -> SimulationConfig:
     n_cap = densest_count(r, hole_r, depth, seed=cfg.seed)
     if n_cap < 1:
         raise ValueError(f"diameter: a sphere of {cfg.diameter_mm:g} mm does not fit in the hole")
-    per_fill = cfg.count_fraction * math.pi * hole_r**2 * depth / (math.pi / 6.0 * (2 * r) ** 3)
+    per_fill = float(continuous_count(2 * r, 1.0, hole_r, depth, cfg.count_fraction))
     return cfg.replace(fill=n_cap / per_fill)
 
 
@@ -336,16 +342,10 @@ def _template_model(cfg: SimulationConfig, n_slots: int, table_dt: float | None)
     dtype = model.radius.dtype
     model = eqx.tree_at(lambda mm: mm.radius, model, jnp.full((n_slots,), model.radius[0], dtype))
     if gear_table:
-        from gearpd_jax.gear.excitation import make_gear_excitation  # diffrax only when used
-
         # Blocks round the settle and the window up: cover two blocks more at the longest
         # cadence build() picks, so no step sees the table's held end values.
         t_end = float(cfg.settle) + cfg.duration + 2 * MAX_REBUILD_EVERY * float(model.dt)
-        exc = make_gear_excitation(cfg.rpm, cfg.load_class, t_end,
-                                   preset=cfg.gear_preset, pitch_radius=cfg.hole_radius_mm * 1e-3,
-                                   hole_diameter=cfg.hole_diameter_mm * 1e-3,
-                                   hole_depth=cfg.hole_depth_mm * 1e-3,
-                                   dt=float(table_dt))  # type: ignore[arg-type]  # set with gear_table
+        exc = make_excitation(cfg, t_end, table_dt=float(table_dt))  # type: ignore[arg-type]
         model = eqx.tree_at(lambda mm: mm.excitation, model,
                             jax.tree.map(lambda a: jnp.asarray(a, dtype), exc))
     return model

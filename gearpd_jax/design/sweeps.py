@@ -149,18 +149,15 @@ def sweep(out_path, rpms, diameters_mm, *, fill=0.6, restitution=0.7, load_class
     from gearpd_jax import cluster as _cluster  # noqa: PLC0415
     from gearpd_jax.outputs import check_out_file, exclusive_writer  # noqa: PLC0415
 
-    distributed = _cluster.check_options(workers, scheduler)
-    if client is not None and distributed:
-        raise ValueError("client: give a connected client or workers / scheduler, not both")
-    if (distributed or client is not None) and (not batch or devices is not None):
+    distributed = _cluster.check_options(workers, scheduler) or client is not None
+    if distributed and (not batch or devices is not None):
         raise ValueError("workers: a sweep on a cluster runs each diameter's batch on one "
                          "worker's own devices (batch=True, devices=None)")
     check_out_file(out_path, "sweep", flag="out_path")
     log = log or (lambda m: print(f"gearpd: {m}", file=sys.stderr))
     with contextlib.ExitStack() as stack:
         stack.enter_context(exclusive_writer(out_path, "out_path"))
-        if distributed:
-            client = stack.enter_context(_cluster.connect(workers, scheduler))
+        client = stack.enter_context(_cluster.connect(workers, scheduler, client=client))
         return _sweep_to_target(out_path, rpms, diameters_mm, fill, restitution, load_class,
                                 excitation, holes, seeds, settle, duration, specs, progress, log,
                                 batch, devices, client, target_stderr, max_seeds)
