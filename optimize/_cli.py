@@ -16,19 +16,39 @@ from gearpd_jax.cli.options import (
     default_excitation,
     model_config,
     parse_grid,
+    parse_range,
 )
 from gearpd_jax.config import settle_arg
 from gearpd_jax.outputs import check_out_dir, check_plot_path
 
 VARY = ("diameter", "fill", "restitution", "friction")
-# gearpd_jax.design.estimators.ESTIMATORS, spelled out so that --help does not import JAX
+# gearpd_jax.design.estimators.ESTIMATORS and gearpd_jax.design.goals.OBJECTIVES / AGGREGATES,
+# spelled out so that --help does not import JAX
 ESTIMATOR_CHOICES = ("fd", "spsa", "windowed", "forward", "reverse")
+OBJECTIVE_CHOICES = ("dissipation", "damping-effect", "carrier-rms", "specific-dissipation")
+AGGREGATE_CHOICES = ("mean", "worst")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--rpm", type=float, default=600.0, help="gear speed, rev/min (default 600)")
-    p.add_argument("--load-class", type=int, default=4,
-                   help="load class 1–7 of the paper's Table 3 (default 4)")
+    p.add_argument("--rpm", default="600",
+                   help="gear speed, rev/min, or several: start:stop:step (inclusive) or a comma "
+                        "list, e.g. 400:1200:200 (default 600); with several speeds or load "
+                        "classes the design is judged on every operating point (--aggregate)")
+    p.add_argument("--load-class", default="4",
+                   help="load class 1–7 of the paper's Table 3, or a comma list, e.g. 2,4,7 "
+                        "(default 4)")
+    p.add_argument("--objective", default="dissipation", choices=OBJECTIVE_CHOICES,
+                   help="what the search optimises (gearpd_jax.design.goals): dissipation (J per "
+                        "mesh cycle, maximised; default), damping-effect (De of Eq. 17 with the "
+                        "hole on the equivalent carrier, maximised), carrier-rms (the carrier's "
+                        "rms acceleration, m/s², minimised) or specific-dissipation (J per mesh "
+                        "cycle per g of particles, maximised)")
+    p.add_argument("--aggregate", default="mean", choices=AGGREGATE_CHOICES,
+                   help="over several operating points: the mean (default) or the worst case")
+    p.add_argument("--max-added-mass-g", type=float, default=None, metavar="M",
+                   help="particle mass budget over all holes, g: the filling rate is bounded so "
+                        "that the bed weighs at most M (the bulk count's mass does not depend "
+                        "on d; default: no budget)")
     p.add_argument("--vary", default="diameter",
                    help="comma list of design variables to optimise: diameter,fill,restitution"
                         "[,friction] (default diameter)")
@@ -97,9 +117,34 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     add_cluster_arguments(p)
 
 
+def operating_points(args) -> list[tuple[float, int]]:
+    """``--rpm`` × ``--load-class`` as ``[(rpm, load_class), …]`` (``ValueError`` naming the
+    option)."""
+    rpms = [args.rpm] if isinstance(args.rpm, (int, float)) else parse_range(str(args.rpm), "--rpm")
+    for r in rpms:
+        if not (math.isfinite(r) and r > 0):
+            raise ValueError(f"--rpm: speeds must be positive, got {r:g}")
+    text = str(args.load_class)
+    try:
+        loads = [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(f"--load-class: expected integers 1–7 or a comma list, got {text!r}") from None
+    if not loads:
+        raise ValueError("--load-class: no load class given")
+    for lc in loads:
+        if not 1 <= lc <= 7:
+            raise ValueError(f"--load-class: expected 1–7 (the paper's Table 3), got {lc}")
+    pts = [(float(r), lc) for r in rpms for lc in loads]
+    if len(set(pts)) != len(pts):
+        raise ValueError(f"--rpm: an operating point is given twice in {args.rpm!r} × "
+                         f"{args.load_class!r}")
+    return pts
+
+
 def spec_from_args(args):
     from gearpd_jax.design.objective import DesignSpec
 
+    rpm, load = operating_points(args)[0]
     if args.seeds < 1:
         raise ValueError(f"--seeds: expected a positive integer, got {args.seeds}")
     cfg = model_config(args)
@@ -109,7 +154,7 @@ def spec_from_args(args):
         cfg["friction"] = args.friction
     exc = args.excitation or default_excitation()
     try:
-        return DesignSpec(rpm=args.rpm, load_class=args.load_class, excitation=exc, holes=args.holes,
+        return DesignSpec(rpm=rpm, load_class=load, excitation=exc, holes=args.holes,
                           seeds=tuple(range(args.seeds)), settle=args.settle, duration=args.duration,
                           config=cfg)
     except ValueError as e:
@@ -118,8 +163,25 @@ def spec_from_args(args):
         raise ValueError(f"--{name.replace('_', '-')}:{msg[len(name) + 1:]}") from None
 
 
+def problem_from_args(args, spec):
+    """The :class:`gearpd_jax.design.goals.DesignProblem` of the options (``ValueError`` naming
+    the option)."""
+    from gearpd_jax.design.goals import DesignProblem
+
+    flags = {"objective": "--objective", "aggregate": "--aggregate", "rpm": "--rpm",
+             "load_class": "--load-class", "max_added_mass_g": "--max-added-mass-g"}
+    try:
+        return DesignProblem(spec, getattr(args, "objective", "dissipation"),
+                             tuple(operating_points(args)), getattr(args, "aggregate", "mean"),
+                             getattr(args, "max_added_mass_g", None))
+    except ValueError as e:
+        name, rest = str(e).split(":", 1)
+        raise ValueError(f"{flags.get(name, name)}:{rest}") from None
+
+
 def run(args) -> dict:
     from gearpd_jax.design.estimators import DEFAULT_STEP_REL
+    from gearpd_jax.design.goals import OBJECTIVES
     from gearpd_jax.design.objective import validate_design
 
     from ._search import DEFAULT_LEARNING_RATE, bruteforce, search
@@ -149,9 +211,16 @@ def run(args) -> dict:
     grid_rest = (None if getattr(args, "grid_restitution", None) is None
                  else parse_grid(args.grid_restitution, "--grid-restitution", "restitution"))
     spec = spec_from_args(args)
+    problem = problem_from_args(args, spec)
+    spec = problem.spec
     start = {"diameter": args.diameter_mm, "fill": args.fill, "restitution": args.restitution}
     if args.friction is not None:
         start["friction"] = args.friction
+    problem.check_design(start, "--fill")
+    if not problem.plain and args.estimator not in ("fd", "spsa"):
+        raise ValueError(f"--estimator: {args.estimator!r} differentiates the dissipation at one "
+                         f"operating point; --objective {problem.objective} over "
+                         f"{len(problem.points)} point(s) needs fd or spsa")
     if args.steps < 1:
         raise ValueError(f"--steps: expected a positive integer, got {args.steps}")
     if args.starts < 1:
@@ -176,6 +245,9 @@ def run(args) -> dict:
         raise ValueError(f"--target-stderr: expected a relative standard error in (0, 1), got {target}")
     if target is not None and max_seeds < args.seeds:
         raise ValueError(f"--max-seeds: expected at least --seeds ({args.seeds}), got {max_seeds}")
+    if target is not None and not problem.plain:
+        raise ValueError("--target-stderr: growing the ensemble is supported for --objective "
+                         "dissipation at one operating point")
     log_file = None
     if args.out:
         from gearpd_jax.outputs import OPTIMIZE_FILES, clear_owned
@@ -191,13 +263,23 @@ def run(args) -> dict:
     t_search = time.perf_counter()
     res = search(spec, start, vary, estimator=args.estimator, steps=args.steps, starts=args.starts,
                  learning_rate=args.learning_rate, log_file=log_file, progress=not args.no_progress,
-                 transform=transform, estimator_options=opts)
+                 transform=transform, estimator_options=opts, problem=problem)
     t_search = time.perf_counter() - t_search
+    obj = OBJECTIVES[problem.objective]
+    optimum = {"diameter_mm": res.design["diameter"], "fill": res.design["fill"],
+               "restitution": res.design["restitution"], "value": res.value, "stderr": res.stderr,
+               "spread_last_iterates": res.spread}
+    if problem.objective == "dissipation":
+        optimum.update(dissipated_per_cycle_J=res.value, stderr_per_cycle_J=res.stderr)
+    if res.summary is not None:
+        optimum["points"] = res.summary["points"]
+    optimum.update(problem.constraint(res.design, res.n_particles))
     out = {
-        "optimum": {"diameter_mm": res.design["diameter"], "fill": res.design["fill"],
-                    "restitution": res.design["restitution"],
-                    "dissipated_per_cycle_J": res.value, "stderr_per_cycle_J": res.stderr,
-                    "spread_last_iterates": res.spread},
+        "objective": {"name": obj.name, "unit": obj.unit,
+                      "sense": "maximise" if obj.sense > 0 else "minimise"},
+        "aggregate": problem.aggregate,
+        "operating_points": [{"rpm": r, "load_class": lc} for r, lc in problem.points],
+        "optimum": optimum,
         "cost_simulation_equivalents": res.cost,
         "iterations": res.iterations,
         "wall_s": {"search": t_search},
@@ -210,7 +292,7 @@ def run(args) -> dict:
                           else DEFAULT_LEARNING_RATE[transform]),
         "starts": args.starts,
         "vary": list(vary),
-        "rpm": args.rpm, "load_class": args.load_class, "excitation": spec.excitation,
+        "rpm": spec.rpm, "load_class": spec.load_class, "excitation": spec.excitation,
         "seeds": args.seeds, "holes": args.holes, "settle": args.settle,
         # the settle each evaluation ran ("auto" resolved per stencil by its pilot), s
         "settle_s": _settles(res.log), "duration_s": args.duration,
@@ -228,19 +310,23 @@ def run(args) -> dict:
         out["wall_s"]["target_stderr"] = time.perf_counter() - t_ev
         out["optimum"].update(dissipated_per_cycle_J=ev.dissipated_per_cycle_J,
                               stderr_per_cycle_J=ev.stderr_per_cycle_J, seeds=len(ev.per_seed_J),
-                              target_stderr=target)
+                              target_stderr=target, value=ev.dissipated_per_cycle_J,
+                              stderr=ev.stderr_per_cycle_J)
     if args.compare_bruteforce:
         t_bf = time.perf_counter()
         with cluster.connect(getattr(args, "workers", None), getattr(args, "scheduler", None),
                              **flags) as client:
             bf = bruteforce(spec, start, grid, grid_fill, progress=not args.no_progress,
                             restitutions=grid_rest, target_stderr=target, max_seeds=max_seeds,
-                            client=client)
+                            client=client, problem=problem)
         out["wall_s"]["bruteforce"] = time.perf_counter() - t_bf
         out["bruteforce"] = bf
-        best = bf["optimum_dissipated_per_cycle_J"]
+        best, found = bf["optimum_value"], out["optimum"]["value"]
+        # the search's value over the grid best's (maximised) or the grid best's over the
+        # search's (minimised): 1 = as good, below 1 = worse
+        ratio = (found / best if obj.sense > 0 else best / found) if best > 0 and found > 0 else None
         out["comparison"] = {
-            "search_over_grid_best": res.value / best if best > 0 else None,
+            "search_over_grid_best": ratio,
             "cost_ratio": res.cost / bf["cost_simulation_equivalents"],
         }
     if args.out:
@@ -281,8 +367,19 @@ def print_result(out: dict, as_json: bool) -> None:
         print(json.dumps(out))
         return
     o = out["optimum"]
+    obj = out.get("objective", {"name": "dissipation", "unit": "J per mesh cycle"})
+    what = "" if obj["name"] == "dissipation" else f"{obj['name']} "
+    agg = f" ({out['aggregate']} of {len(out['operating_points'])} operating points)" if len(
+        out.get("operating_points", ())) > 1 else ""
     print(f"optimum: d = {o['diameter_mm']:.3f} mm, fill = {o['fill']:.3f}, e = {o['restitution']:.3f}: "
-          f"{o['dissipated_per_cycle_J']:.4g} ± {o['stderr_per_cycle_J']:.2g} J per mesh cycle")
+          f"{what}{o['value']:.4g} ± {o['stderr']:.2g} {obj['unit']}{agg}")
+    for pt in o.get("points", []) if agg else []:
+        print(f"  {pt['rpm']:g} rpm, load class {pt['load_class']}: {pt['value']:.4g} ± "
+              f"{pt['stderr']:.2g}")
+    if "added_mass_g" in o:
+        budget = o.get("max_added_mass_g")
+        print(f"added mass: {o['added_mass_g']:.4g} g" + (
+            "" if budget is None else f" (budget {budget:g} g: {o['status']})"))
     print(f"cost: {out['cost_simulation_equivalents']:.1f} simulation-equivalents, "
           f"{out['iterations']} iterations")
     if "bruteforce" in out:
@@ -290,7 +387,7 @@ def print_result(out: dict, as_json: bool) -> None:
         if "optimum" in b:
             g = b["optimum"]
             print(f"brute force: optimum d = {g['diameter_mm']} mm, fill = {g['fill']}, "
-                  f"e = {g['restitution']}: {g['dissipated_per_cycle_J']:.4g} J per mesh cycle, "
+                  f"e = {g['restitution']}: {g['value']:.4g} {obj['unit']}, "
                   f"{len(b['grid'])} points, cost {b['cost_simulation_equivalents']:.0f} "
                   f"simulation-equivalents")
         else:

@@ -56,6 +56,7 @@ import numpy as np
 import optax
 
 from gearpd_jax.design.estimators import estimate_gradient
+from gearpd_jax.design.goals import DesignProblem
 
 # Private modules for now (the lead exports them; see the report): DesignSpec, BOUNDS,
 # evaluate_design, estimate_gradient.
@@ -70,8 +71,12 @@ SNAP = 1e-6  # box coordinate: a projected iterate this close to a bound is put 
 
 @dataclasses.dataclass
 class SearchResult:
-    """Best design (physical units), its objective and standard error, the iterate log, the
-    total cost in simulation-equivalents and the number of iterations (all starts)."""
+    """Best design (physical units), its objective (the problem's aggregate, in its unit) and
+    standard error, the iterate log, the total cost in simulation-equivalents (one ensemble
+    evaluation of one design at one operating point) and the number of iterations (all
+    starts); ``summary``: the best design's per-operating-point values
+    (:meth:`gearpd_jax.design.goals.DesignProblem.summarise`, None where the estimator has none)
+    and ``n_particles`` its count per hole."""
 
     design: dict
     value: float
@@ -81,17 +86,19 @@ class SearchResult:
     converged: bool
     log: list
     spread: dict
+    summary: dict | None = None
+    n_particles: float = math.nan
 
 
-def _phys(u, name, transform="logistic"):
-    lo, hi = BOUNDS[name]
+def _phys(u, name, transform="logistic", bounds=None):
+    lo, hi = (bounds or BOUNDS)[name]
     if transform == "box":
         return min(hi, max(lo, lo + (hi - lo) * min(1.0, max(0.0, u))))
     return lo + (hi - lo) / (1.0 + math.exp(-u))
 
 
-def _unc(x, name, transform="logistic"):
-    lo, hi = BOUNDS[name]
+def _unc(x, name, transform="logistic", bounds=None):
+    lo, hi = (bounds or BOUNDS)[name]
     p = (x - lo) / (hi - lo)
     if transform == "box":
         return min(1.0, max(0.0, p))
@@ -99,21 +106,21 @@ def _unc(x, name, transform="logistic"):
     return math.log(p) - math.log1p(-p)
 
 
-def _dxdu(x, name, transform="logistic"):
-    lo, hi = BOUNDS[name]
+def _dxdu(x, name, transform="logistic", bounds=None):
+    lo, hi = (bounds or BOUNDS)[name]
     if transform == "box":
         return hi - lo
     return (x - lo) * (hi - x) / (hi - lo)
 
 
-def _starts(start: dict, vary, n_starts: int):
+def _starts(start: dict, vary, n_starts: int, bounds=None):
     """Start designs: the given one, then points spread over 20–80 % of each varied range."""
     out = [dict(start)]
     for k in range(1, n_starts):
         d = dict(start)
         frac = 0.2 + 0.6 * (k - 1) / max(1, n_starts - 2) if n_starts > 2 else 0.75
         for v in vary:
-            lo, hi = BOUNDS[v]
+            lo, hi = (bounds or BOUNDS)[v]
             d[v] = lo + frac * (hi - lo)
         out.append(d)
     return out
@@ -121,11 +128,17 @@ def _starts(start: dict, vary, n_starts: int):
 
 def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd", steps=20,
            learning_rate=None, starts=1, tol_u=0.02, z_stop=1.0, patience=2, log_file=None,
-           progress=True, estimator_options=None, transform="box") -> SearchResult:
-    """Maximise dissipation per cycle. ``start``: ``{"diameter": mm, "fill", "restitution"[,
-    "friction"]}``; ``vary``: names to optimise (others stay at ``start``); ``transform``:
-    ``box`` or ``logistic`` (module docstring); ``learning_rate``: Adam's step in that coordinate
-    (default :data:`DEFAULT_LEARNING_RATE`)."""
+           progress=True, estimator_options=None, transform="box",
+           problem: DesignProblem | None = None) -> SearchResult:
+    """Optimise ``problem`` (default: the dissipation per cycle at ``spec``'s point, maximised;
+    a :class:`gearpd_jax.design.goals.DesignProblem` sets the objective, its sense, the
+    operating points, the aggregate and the mass budget's fill bound). ``start``: ``{"diameter":
+    mm, "fill", "restitution"[, "friction"]}``; ``vary``: names to optimise (others stay at
+    ``start``); ``transform``: ``box`` or ``logistic`` (module docstring); ``learning_rate``:
+    Adam's step in that coordinate (default :data:`DEFAULT_LEARNING_RATE`)."""
+    problem = problem if problem is not None else DesignProblem(spec)
+    bounds, sense = problem.bounds(), problem.sense
+    problem.check_design(start)
     for v in vary:
         if v not in BOUNDS:
             raise ValueError(f"vary: unknown design variable {v!r}; expected {tuple(BOUNDS)}")
@@ -155,8 +168,8 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
             fh.flush()
 
     try:
-        for k, s0 in enumerate(_starts(start, vary, starts)):
-            u = jnp.asarray([_unc(s0[v], v, transform) for v in vary])
+        for k, s0 in enumerate(_starts(start, vary, starts, bounds)):
+            u = jnp.asarray([_unc(s0[v], v, transform, bounds) for v in vary])
             opt = optax.adam(learning_rate)
             state = opt.init(u)
             calm = quiet = 0
@@ -166,7 +179,7 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
             for it in range(steps):
                 design = dict(s0)
                 for i, v in enumerate(vary):
-                    design[v] = _phys(float(u[i]), v, transform)
+                    design[v] = _phys(float(u[i]), v, transform, bounds)
                 x = tuple(design[n] for n in names)
                 key = tuple(round(float(c), 12) for c in x)
                 cached = key in memo
@@ -175,15 +188,16 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
                     est = memo[key]
                 else:
                     try:
-                        est = estimate_gradient(estimator, spec, x, vary, **opts)
+                        est = estimate_gradient(estimator, problem.spec, x, vary, **opts,
+                                                problem=problem)
                     except ValueError as e:  # e.g. the packing generator cannot place the particles
                         emit({"start": k, "iteration": it, "design": design, "status": f"stopped: {e}"})
                         break
                     memo[key] = est
                     total_cost += est.cost
                 iters += 1
-                dxdu = np.asarray([_dxdu(design[v], v, transform) for v in vary])
-                g_u = -np.asarray(est.grad) * dxdu  # minimise -f
+                dxdu = np.asarray([_dxdu(design[v], v, transform, bounds) for v in vary])
+                g_u = -sense * np.asarray(est.grad) * dxdu  # Adam minimises -sense·f
                 row = {"start": k, "iteration": it, "design": design, "objective": est.value,
                        "gradient": dict(zip(vary, map(float, est.grad))),
                        "stderr": dict(zip(vary, map(float, est.stderr))),
@@ -193,6 +207,9 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
                 stencil = getattr(est, "stencil", ())
                 if stencil:
                     row["stencil"] = dict(zip(vary, stencil))
+                summary = getattr(est, "summary", None)
+                if summary is not None and len(summary["points"]) > 1:
+                    row["points"] = summary["points"]
                 if cached:
                     row["cached"] = True
                 if getattr(est, "capped", False):
@@ -216,7 +233,7 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
                     continue
                 u_ok = u
                 emit(row)
-                if best is None or est.value > best[0]:
+                if best is None or sense * est.value > sense * best[0]:
                     best = (est.value, design, est)
                 if bar is not None:
                     bar.update(1)
@@ -252,41 +269,52 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
     spread = {v: float(np.std([d[v] for d in tail])) for v in vary}
     best_value = float(best[0])
     best_se = float(getattr(best[2], "value_stderr", float("nan")))
+    n_best = float(getattr(best[2], "n_particles", math.nan))
     if not math.isfinite(best_se):
-        # Standard error of the objective at the best design: an ensemble evaluation.
-        ev = evaluate_design(spec, *[best[1][n] for n in names])
+        # Standard error of the objective at the best design: an ensemble evaluation (the
+        # estimators without one differentiate the one-point dissipation only).
+        ev = evaluate_design(problem.spec, *[best[1][n] for n in names])
         total_cost += 1.0
         best_value, best_se = ev.dissipated_per_cycle_J, ev.stderr_per_cycle_J
+        n_best = float(ev.n_particles)
     return SearchResult(best[1], best_value, best_se, iters, total_cost, any_converged, log,
-                        spread)
+                        spread, getattr(best[2], "summary", None), n_best)
 
 
-def tied_with(top: dict, rows: list, k: float = 2.0) -> list[dict]:
-    """The grid points not resolved from ``top``: their mean within ``k`` combined standard
-    errors of its mean (``top`` itself included; a point without an s.e., e.g. of one seed,
-    is listed: its distance cannot be judged)."""
+def tied_with(top: dict, rows: list, k: float = 2.0, *, sense: int = 1,
+              key: str = "dissipated_per_cycle_J", se_key: str = "stderr_per_cycle_J") -> list[dict]:
+    """The grid points not resolved from ``top``: their mean (``key``) within ``k`` combined
+    standard errors (``se_key``) of its mean (``top`` itself included; a point without an
+    s.e., e.g. of one seed, is listed: its distance cannot be judged); ``sense`` −1 for a
+    minimised objective."""
     def se(r):
-        v = r.get("stderr_per_cycle_J")
+        v = r.get(se_key)
         return math.inf if v is None or not math.isfinite(v) else float(v)
 
     out = []
     for r in rows:
-        gap = top["dissipated_per_cycle_J"] - r["dissipated_per_cycle_J"]
+        gap = sense * (top[key] - r[key])
         if r is top or gap <= k * math.hypot(se(top), se(r)):
             out.append({key: r[key] for key in ("diameter_mm", "fill", "restitution")
                         if key in r})
     return out
 
 
-def grid_row(point, *, spec, friction, multi, target_stderr, max_seeds) -> dict:
+def grid_row(point, *, spec, friction, multi, target_stderr, max_seeds,
+             problem: DesignProblem | None = None) -> dict:
     """One brute-force point ``(d, ψ, e)``: :func:`evaluate_design` (or, with ``target_stderr``,
     :func:`evaluate_to_target`) as a row of the curve; a design the packing generator cannot
-    place is a row with its reason as ``status``."""
+    place is a row with its reason as ``status``. Every row has ``value`` and ``stderr`` (the
+    objective); a ``problem`` other than the one-point dissipation is evaluated by its stencil
+    of one design (rows then also hold ``points``, ``added_mass_g``), and a point over its
+    mass budget is not run (``status`` says so)."""
     d, f, e = point
     row: dict = {"diameter_mm": d, "fill": f}
     if multi:
         row["restitution"] = e
     t0 = time.perf_counter()
+    if problem is not None and not problem.plain:
+        return _problem_row(row, problem, (d, f, e) + (() if friction is None else (friction,)), t0)
     try:
         ev = (evaluate_design(spec, d, f, e, friction) if target_stderr is None
               else evaluate_to_target(spec, d, f, e, friction, target_stderr=target_stderr,
@@ -301,6 +329,34 @@ def grid_row(point, *, spec, friction, multi, target_stderr, max_seeds) -> dict:
                     "settle_s": ev.settle_s, "steady": ev.steady})
         if target_stderr is not None:
             row["seeds"] = len(ev.per_seed_J)
+    row["value"], row["stderr"] = row["dissipated_per_cycle_J"], row["stderr_per_cycle_J"]
+    if problem is not None:
+        row["added_mass_g"] = (None if row["n_particles"] is None
+                               else problem.added_mass_g(d, row["n_particles"]))
+    row["wall_s"] = time.perf_counter() - t0
+    return row
+
+
+def _problem_row(row: dict, problem: DesignProblem, x: tuple, t0: float) -> dict:
+    try:
+        problem.check_design({"diameter": x[0], "fill": x[1]})
+    except ValueError as err:
+        row.update({"value": None, "stderr": None, "n_particles": None, "evaluated": False,
+                    "status": "over the mass budget: " + str(err).split(": ", 1)[1]})
+        row["wall_s"] = time.perf_counter() - t0
+        return row
+    try:
+        sv = problem.stencil([x])
+    except ValueError as err:
+        row.update({"value": None, "stderr": None, "n_particles": None, "status": str(err)})
+    else:
+        summ = problem.summarise(sv, 0)
+        row.update({"value": summ["value"], "stderr": summ["stderr"],
+                    "n_particles": sv.n_particles[0], "points": summ["points"],
+                    "added_mass_g": problem.added_mass_g(x[0], sv.n_particles[0]),
+                    "status": "capped" if sv.capped[0] else "ok", "settle_s": sv.settle_s,
+                    "steady": (None if any(s is None for s in sv.steady)
+                               else all(bool(s) for s in sv.steady))})
     row["wall_s"] = time.perf_counter() - t0
     return row
 
@@ -314,7 +370,8 @@ def _grid_task(point, *, x64, **kw) -> dict:
 
 
 def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=True, *,
-               restitutions=None, target_stderr=None, max_seeds=32, client=None) -> dict:
+               restitutions=None, target_stderr=None, max_seeds=32, client=None,
+               problem: DesignProblem | None = None) -> dict:
     """Ensemble objective on the Cartesian grid diameters × fills × restitutions, each point
     evaluated like the search's (:func:`evaluate_design` with the same ``spec``: seeds, settle,
     duration; friction ``base.get("friction")``); one simulation-equivalent per point.
@@ -331,7 +388,19 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
     ``grid`` through the best point's fill and restitution. With ``target_stderr`` each point is
     :func:`evaluate_to_target` (more seeds until its relative s.e. is below it, at most
     ``max_seeds``; rows then also have ``seeds``). ``client``: a ``distributed.Client``
-    (:mod:`gearpd_jax.cluster`) to evaluate the points on, one task each (same rows)."""
+    (:mod:`gearpd_jax.cluster`) to evaluate the points on, one task each (same rows).
+
+    ``problem``: a :class:`gearpd_jax.design.goals.DesignProblem` (objective, operating
+    points, aggregate, mass budget); its value per row is ``value`` ± ``stderr``, the optimum is
+    the best by its sense (``optimum_value``; ``optimum_dissipated_per_cycle_J`` only for the
+    dissipation objective), points over its mass budget are rows that were not run (no cost),
+    and each evaluated point costs one simulation-equivalent per operating point;
+    ``target_stderr`` needs the one-point dissipation problem."""
+    if problem is not None and problem.plain:
+        spec = problem.spec
+    elif problem is not None and target_stderr is not None:
+        raise ValueError("target_stderr: growing the ensemble is supported for the dissipation "
+                         "objective at one operating point")
     multi = fills is not None or restitutions is not None
     fills = [base["fill"]] if fills is None else list(fills)
     restitutions = [base["restitution"]] if restitutions is None else list(restitutions)
@@ -342,7 +411,7 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
 
         bar = tqdm(total=len(pts), desc="bruteforce", unit="case", file=sys.stderr, leave=False)
     kw = dict(spec=spec, friction=base.get("friction"), multi=multi,
-              target_stderr=target_stderr, max_seeds=max_seeds)
+              target_stderr=target_stderr, max_seeds=max_seeds, problem=problem)
     if client is None:
         done = ((i, grid_row(pt, **kw)) for i, pt in enumerate(pts))
     else:
@@ -361,18 +430,24 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
     if bar is not None:
         bar.close()
     rows = [by_point[i] for i in range(len(pts))]
-    feasible = [r for r in rows if r["dissipated_per_cycle_J"] is not None]
+    feasible = [r for r in rows if r["value"] is not None]
     if not feasible:
         raise ValueError("grid: no feasible case in the brute-force grid")
-    top = max(feasible, key=lambda r: r["dissipated_per_cycle_J"])
+    sense = 1 if problem is None else problem.sense
+    top = max(feasible, key=lambda r: sense * r["value"])
+    n_points = 1 if problem is None else len(problem.points)
+    cost = float(n_points * sum(1 for r in rows if r.get("evaluated", True)))
     out = {"optimum_diameter_mm": top["diameter_mm"], "optimum_fill": top["fill"],
-           "optimum_dissipated_per_cycle_J": top["dissipated_per_cycle_J"],
-           "cost_simulation_equivalents": float(len(pts)), "curve": rows,
-           "tied_with_optimum": tied_with(top, feasible)}
+           "optimum_value": top["value"], "cost_simulation_equivalents": cost, "curve": rows,
+           "tied_with_optimum": tied_with(top, feasible, sense=sense, key="value",
+                                          se_key="stderr")}
+    if problem is None or problem.objective == "dissipation":
+        out["optimum_dissipated_per_cycle_J"] = top["value"]
     if multi:
         out["curve"] = [r for r in rows
                         if r["fill"] == top["fill"] and r["restitution"] == top["restitution"]]
-        out["optimum"] = {k: top[k] for k in ("diameter_mm", "fill", "restitution",
-                                              "dissipated_per_cycle_J", "stderr_per_cycle_J")}
+        keys = ("diameter_mm", "fill", "restitution", "value", "stderr", "dissipated_per_cycle_J",
+                "stderr_per_cycle_J", "points", "added_mass_g")
+        out["optimum"] = {k: top[k] for k in keys if k in top}
         out["grid"] = rows
     return out

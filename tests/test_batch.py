@@ -44,7 +44,7 @@ def _loop(sb, x):
     fn = D.jitted_ensemble(sb.template)
     out = []
     for p in sb.preps:
-        tot, bad, _ = fn(p, jnp.asarray(x))
+        tot, bad = fn(p, jnp.asarray(x))[:2]
         assert not bool(np.any(bad))
         out.append(np.asarray(tot))
     return np.array(out)

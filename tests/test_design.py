@@ -102,7 +102,7 @@ def test_ensemble_objective_continuous_in_fill_across_an_integer():
     fn = D.jitted_ensemble(prep)
     vals = []
     for x in designs:
-        tot, bad, _ = fn(prep, jnp.asarray(x))
+        tot, bad = fn(prep, jnp.asarray(x))[:2]
         assert not bool(np.any(bad))
         vals.append(np.asarray(tot))
     assert np.all(vals[0] > 0)

@@ -2,7 +2,6 @@
 differences), vmap of the gradient = gradient of vmap, and the long-horizon windowed estimator
 against ensemble finite differences with common random packings on a tiny case."""
 
-import types
 
 import equinox as eqx
 import jax
@@ -11,6 +10,7 @@ import numpy as np
 import pytest
 
 from gearpd_jax.design import estimators as E
+from gearpd_jax.design import goals as G
 from gearpd_jax.design import objective as D
 
 X0 = (4.0, 0.6, 0.7)
@@ -102,13 +102,14 @@ def _fake_stencil(monkeypatch, fn, seeds=(0.0, 1.0, 2.0)):
     design, so it cancels in paired differences); per-cycle scaling = identity."""
     calls = []
 
-    def stencil(spec, designs, n_slots=None):
+    def stencil(self, designs):
         calls.append(list(designs))
-        prep = types.SimpleNamespace(settle_s=0.05)  # what the estimate reports as its settle
-        return prep, np.asarray([[fn(d) + 1e-3 * s for s in seeds] for d in designs])
+        v = np.asarray([[fn(d) + 1e-3 * s for s in seeds] for d in designs])
+        # settle_s: what the estimate reports as its settle
+        return G.StencilValues(v[None], v, None, 0.05, (False,) * len(designs),
+                               (10.0,) * len(designs), (None,))
 
-    monkeypatch.setattr(E, "_stencil_eval", stencil)
-    monkeypatch.setattr(E, "per_cycle", lambda prep, t: t)
+    monkeypatch.setattr(G.DesignProblem, "stencil", stencil)
     return calls
 
 

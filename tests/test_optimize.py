@@ -166,8 +166,13 @@ def test_bruteforce_3d_grid_optimum_and_comparison(monkeypatch, tmp_path, capsys
     assert {(r["diameter_mm"], r["fill"], r["restitution"]) for r in bf["grid"]} == {
         (d, f, 0.7) for d in (3.0, 5.0) for f in (0.5, 0.6)}
     top = max(bf["grid"], key=lambda r: r["dissipated_per_cycle_J"])
-    assert bf["optimum"] == {k: top[k] for k in ("diameter_mm", "fill", "restitution",
-                                                 "dissipated_per_cycle_J", "stderr_per_cycle_J")}
+    assert bf["optimum"] == {k: top[k] for k in ("diameter_mm", "fill", "restitution", "value",
+                                                 "stderr", "dissipated_per_cycle_J",
+                                                 "stderr_per_cycle_J", "added_mass_g")}
+    # the fake evaluation's count of steel spheres of the optimum's diameter, one hole
+    assert top["added_mass_g"] == pytest.approx(
+        1e3 * top["n_particles"] * 7850.0 * math.pi * (top["diameter_mm"] * 1e-3) ** 3 / 6)
+    assert bf["optimum_value"] == top["value"] == top["dissipated_per_cycle_J"]
     values = [r["dissipated_per_cycle_J"] for r in bf["grid"]]
     assert bf["optimum"]["dissipated_per_cycle_J"] == max(values) and len(set(values)) == 4
     assert bf["optimum_diameter_mm"] == top["diameter_mm"] and bf["optimum_fill"] == top["fill"]
@@ -180,10 +185,11 @@ def test_bruteforce_3d_grid_optimum_and_comparison(monkeypatch, tmp_path, capsys
     bf1 = search_mod.bruteforce(DesignSpec(excitation="sine"), {"fill": 0.6, "restitution": 0.7},
                                 [3, 5], progress=False)
     assert set(bf1) == {"optimum_diameter_mm", "optimum_fill", "optimum_dissipated_per_cycle_J",
-                        "cost_simulation_equivalents", "curve", "tied_with_optimum"}
+                        "optimum_value", "cost_simulation_equivalents", "curve",
+                        "tied_with_optimum"}
     assert set(bf1["curve"][0]) == {"diameter_mm", "fill", "dissipated_per_cycle_J",
-                                    "stderr_per_cycle_J", "n_particles", "status", "settle_s",
-                                    "steady", "wall_s"}
+                                    "stderr_per_cycle_J", "value", "stderr", "n_particles",
+                                    "status", "settle_s", "steady", "wall_s"}
     # Bad grids name their option (checked before the search runs).
     p = argparse.ArgumentParser()
     add_arguments(p)
@@ -292,7 +298,8 @@ def test_cli_transform_and_learning_rate_options(monkeypatch, tmp_path, capsys):
 def test_cli_step_rel_reaches_the_estimator_and_is_checked(monkeypatch, capsys):
     seen = []
 
-    def spy(name, spec, x, vary, **opts):
+    def spy(name, spec, x, vary, problem=None, **opts):
+        assert problem is not None and problem.plain  # the CLI's one-point dissipation problem
         seen.append(opts)
         return _corner_estimate(name, spec, x, vary)
 

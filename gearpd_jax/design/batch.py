@@ -68,8 +68,21 @@ AXIS = "members"
 GRAD_MODES = (None, "forward", "reverse")
 
 
-def _spec_at(spec: DesignSpec, rpm: float) -> DesignSpec:
-    return dataclasses.replace(spec, rpm=float(rpm))
+def point_of(point) -> tuple[float, int | None]:
+    """``(rpm, load_class)`` of an operating point given as a speed (rev/min; the spec's load
+    class) or as a pair ``(rpm, load_class)``."""
+    if isinstance(point, (tuple, list)):
+        if len(point) != 2:
+            raise ValueError(f"rpm: an operating point is a speed or (rpm, load_class), got {point!r}")
+        return float(point[0]), int(point[1])
+    return float(point), None
+
+
+def _spec_at(spec: DesignSpec, point) -> DesignSpec:
+    rpm, load = point_of(point)
+    if load is None:
+        return dataclasses.replace(spec, rpm=rpm)
+    return dataclasses.replace(spec, rpm=rpm, load_class=load)
 
 
 def speed_settings(spec: DesignSpec, rpms, design) -> dict:
@@ -81,7 +94,7 @@ def speed_settings(spec: DesignSpec, rpms, design) -> dict:
     default grid of the kinematics tables). Host-side (no packing, no torsional solve beyond the
     pilots'). Pass the same dict for every batch of a sweep so that
     its rows do not depend on how the speeds were grouped."""
-    rpms = [float(r) for r in rpms]
+    rpms = list(rpms)
     if not rpms:
         raise ValueError("rpm: no speed given")
     cfgs = [_spec_at(spec, r).base_config(*design) for r in rpms]
@@ -97,7 +110,8 @@ def speed_settings(spec: DesignSpec, rpms, design) -> dict:
         from gearpd_jax.gear.torsional import preset
 
         z1 = preset(cfgs[0].gear_preset).gear.n_teeth_driving
-        out["table_dt"] = float(min(min(MAX_GRID_DT, 1.0 / (400.0 * max(r, 1.0) * z1 / 60.0))
+        out["table_dt"] = float(min(min(MAX_GRID_DT,
+                                        1.0 / (400.0 * max(point_of(r)[0], 1.0) * z1 / 60.0))
                                     for r in rpms))
     return out
 
@@ -151,11 +165,15 @@ class SpeedBatch:
 
 def prepare_speeds(spec: DesignSpec, rpms, designs, n_slots: int | None = None,
                    settings: dict | None = None, extra_capacity: int = 4) -> SpeedBatch:
-    """Set up ``designs`` (a stencil, as :func:`gearpd_jax.design.objective.prepare`) at every speed."""
-    rpms = tuple(float(r) for r in rpms)
+    """Set up ``designs`` (a stencil, as :func:`gearpd_jax.design.objective.prepare`) at every
+    operating point of ``rpms``: speeds (rev/min, the spec's load class) or ``(rpm,
+    load_class)`` pairs (:func:`point_of`; the load class changes the gear table's values only,
+    so such points stack like speeds)."""
+    rpms = tuple(r if point_of(r)[1] is not None else float(r) for r in rpms)
     for r in rpms:
-        if not (math.isfinite(r) and r > 0):
-            raise ValueError(f"rpm: speeds must be positive, got {r}")
+        rpm = point_of(r)[0]
+        if not (math.isfinite(rpm) and rpm > 0):
+            raise ValueError(f"rpm: speeds must be positive, got {rpm}")
     settings = dict(settings) if settings is not None else speed_settings(spec, rpms, designs[0])
     preps = [prepare(_spec_at(spec, r), designs, n_slots, extra_capacity=extra_capacity, **settings)
              for r in rpms]
@@ -171,7 +189,8 @@ def _member(prep: Prepared, x, model, pos, angle, mode, idx, checkpoint):
     p = prep._replace(model=model)
     if mode is None:
         res = member_dissipation(p, x, pos, angle, checkpoint)
-        return res.dissipated, res.bad, jnp.zeros((0,), res.dissipated.dtype), res.per_block
+        return (res.dissipated, res.bad, jnp.zeros((0,), res.dissipated.dtype), res.per_block,
+                jnp.asarray(res.carrier_a2, res.dissipated.dtype))
     ii = jnp.asarray(idx)
 
     def f(xv):
@@ -186,7 +205,7 @@ def _member(prep: Prepared, x, model, pos, angle, mode, idx, checkpoint):
         g, (val, bad) = jax.jacfwd(f, has_aux=True)(x[ii])
     else:
         g, (val, bad) = jax.grad(f, has_aux=True)(x[ii])
-    return val, bad, g, jnp.zeros((0,), val.dtype)
+    return val, bad, g, jnp.zeros((0,), val.dtype), jnp.zeros((), val.dtype)
 
 
 def _run(prep, x, shared, varying, pos, angles, *, mask, mesh, chunk, mode, idx, checkpoint):
@@ -258,7 +277,9 @@ class SpeedEvaluation:
     ``dt``, ``rebuild_every`` shared by the batch; ``wall_s`` (compilation included) and
     ``members``/``devices``/``chunk`` of the run; ``settle_s`` (s) and, without a gradient,
     ``window``: each speed's stationarity test of the window (the seeds' mean per-cycle series,
-    :func:`gearpd_jax.design.objective.window_stationarity`)."""
+    :func:`gearpd_jax.design.objective.window_stationarity`); ``carrier_a2_per_seed`` (R, S):
+    the carrier's ∫ a_hole² dt over the window, (m/s²)²·s, averaged over the holes (zeros
+    without the carrier); ``measured_s``: the window the blocks stand for, s."""
 
     rpms: np.ndarray
     design: tuple
@@ -281,6 +302,8 @@ class SpeedEvaluation:
     chunk: int
     settle_s: float = math.nan
     window: list | None = None
+    carrier_a2_per_seed: np.ndarray | None = None
+    measured_s: float = math.nan
 
     def evaluation(self, k: int) -> Evaluation:
         """The :class:`Evaluation` of speed ``k`` (as :func:`evaluate_design` returns it)."""
@@ -364,7 +387,7 @@ def evaluate_speeds(spec: DesignSpec, rpms, diameter_mm, fill, restitution, fric
     ck = bool(checkpoint) and grad == "reverse"
     out = _RUN(run_prep, jnp.asarray(x, float), shared, varying, pos, angles, mask=mask,
                        mesh=mesh, chunk=ch, mode=grad, idx=idx, checkpoint=ck)
-    val, bad, g, win = (np.asarray(a)[:b] for a in jax.block_until_ready(out))
+    val, bad, g, win, a2 = (np.asarray(a)[:b] for a in jax.block_until_ready(out))
     check_bad(bad, "speed batch")
     wall = time.perf_counter() - t0
     per_seed = val.reshape(r_n, s_n, h_n).sum(axis=2)
@@ -380,7 +403,9 @@ def evaluate_speeds(spec: DesignSpec, rpms, diameter_mm, fill, restitution, fric
     if grad is None:  # the window's stationarity per speed (the seeds' mean series)
         win = win.reshape(r_n, s_n, h_n, -1).sum(axis=2)
         steady = [window_stationarity(p, w) for p, w in zip(batch.preps, win)]
-    return SpeedEvaluation(np.asarray(batch.rpms), x, mean * scale, _se(per_seed, 1) * scale, mean,
+    rpms_out = np.asarray([point_of(r)[0] for r in batch.rpms])
+    return SpeedEvaluation(rpms_out, x, mean * scale, _se(per_seed, 1) * scale, mean,
                            per_seed, gp, gse, vary, n_eff, n_req, capped, prep.model.n,
                            float(prep.model.dt), prep.model.rebuild_every, wall, b, n_dev, ch,
-                           prep.settle_s, steady)
+                           prep.settle_s, steady, a2.reshape(r_n, s_n, h_n).mean(axis=2),
+                           float(prep.measured_time))

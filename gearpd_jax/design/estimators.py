@@ -1,10 +1,12 @@
 """Gradient estimators of the ensemble design objective, selectable by name.
 
 All return a :class:`GradientEstimate` of the ensemble-mean dissipation per mesh cycle (J per
-cycle) with respect to the varied design variables in their physical units (``diameter`` in mm,
-``fill``, ``restitution``, ``friction``), with a standard error where the estimator has one and its
-cost in simulation-equivalents (one ensemble forward evaluation of one design = 1; autodiff and
-windowed costs are measured wall-clock ratios).
+cycle) — or, for ``fd`` and ``spsa`` with a :class:`~gearpd_jax.design.goals.DesignProblem`,
+of its objective aggregated over its operating points — with respect to the varied design
+variables in their physical units (``diameter`` in mm, ``fill``, ``restitution``,
+``friction``), with a standard error where the estimator has one and its cost in
+simulation-equivalents (one ensemble forward evaluation of one design at one operating point =
+1; autodiff and windowed costs are measured wall-clock ratios).
 
 * ``reverse`` / ``forward`` — exact pathwise derivative of the whole rollout (reverse mode with
   block checkpointing, or forward-mode ``jvp``; forward mode and ``windowed`` run the native
@@ -46,6 +48,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from gearpd_jax.design.goals import DesignProblem
 from gearpd_jax.design.objective import (
     BOUNDS,
     INDEX,
@@ -59,7 +62,6 @@ from gearpd_jax.design.objective import (
     measure_member,
     per_cycle,
     prepare,
-    run_stencil,
     settle_member,
 )
 from gearpd_jax.rollout import resolve_backend
@@ -82,7 +84,10 @@ class GradientEstimate(NamedTuple):
     one row per packing seed; ``None`` for the others) — for bootstrap or sub-ensemble studies;
     ``settle_s`` the settle the ensemble ran, s (``"auto"`` resolved by the stencil's pilot);
     ``capped``: the centre design asks for more spheres than the packing generator places in the
-    hole, so its stencil ran the capped count (:func:`gearpd_jax.design.objective.counts`)."""
+    hole, so its stencil ran the capped count (:func:`gearpd_jax.design.objective.counts`);
+    ``summary``: the centre's aggregate value, s.e. and per-operating-point values
+    (:meth:`gearpd_jax.design.goals.DesignProblem.summarise`; ``fd`` and ``spsa``);
+    ``n_particles``: the centre's particle count per hole (after the cap)."""
 
     value: float
     grad: np.ndarray
@@ -95,6 +100,8 @@ class GradientEstimate(NamedTuple):
     samples: np.ndarray | None = None
     settle_s: float = float("nan")
     capped: bool = False
+    summary: dict | None = None
+    n_particles: float = float("nan")
 
 
 def _capped(prep: Prepared, x) -> bool:
@@ -124,7 +131,7 @@ def _scale(name):
 
 def mean_objective(prep: Prepared, x, checkpoint: bool = True):
     """Ensemble-mean dissipation per mesh cycle of design ``x`` (pure, differentiable)."""
-    tot, bad, _ = ensemble_dissipation(prep, x, checkpoint)
+    tot, bad = ensemble_dissipation(prep, x, checkpoint)[:2]
     return per_cycle(prep, jnp.mean(tot)), (tot, jnp.max(bad))
 
 
@@ -181,15 +188,10 @@ def _autodiff(spec, x, vary, mode, prep=None):
                             settle_s=prep.settle_s, capped=_capped(prep, x))
 
 
-def _stencil_eval(spec, designs, n_slots=None):
-    """Per-seed totals (P, S) of a stencil of designs with one slot set and common packings."""
-    prep, out = run_stencil(spec, designs, n_slots=n_slots, what="finite-difference stencil")
-    return prep, np.stack(out)
-
-
-def _side(x, h, name):
-    """``central`` if ``x ± h`` stays in the bounds of ``name``, else the one side that does."""
-    lo, hi = BOUNDS[name]
+def _side(x, h, name, bounds=None):
+    """``central`` if ``x ± h`` stays in the bounds of ``name`` (``bounds``: a dict like
+    :data:`BOUNDS`, e.g. with a mass budget's fill bound), else the one side that does."""
+    lo, hi = (bounds or BOUNDS)[name]
     down, up = x - h >= lo, x + h <= hi
     if down and up:
         return "central"
@@ -206,14 +208,16 @@ def _se_mean(a):
     return float(a.std(ddof=1) / math.sqrt(len(a))) if len(a) > 1 else float("nan")
 
 
-def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL):
+def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL, problem=None):
+    problem = problem if problem is not None else DesignProblem(spec)
+    bounds = problem.bounds()
     x = _design_tuple(x)
     designs = [x]
     plan = []  # (h, kind, index of the + design or None, index of the - design or None)
     for v in vary:
         k = INDEX[v]
         h = h_rel * abs(x[k])
-        kind = _side(x[k], h, v)
+        kind = _side(x[k], h, v, bounds)
         idx = []
         for sgn, ok in ((1, kind != "backward"), (-1, kind != "forward")):
             if ok:
@@ -224,8 +228,8 @@ def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL):
             else:
                 idx.append(None)
         plan.append((h, kind, idx[0], idx[1]))
-    prep, tot = _stencil_eval(spec, designs)
-    tot = np.asarray(per_cycle(prep, tot))
+    sv = problem.stencil(designs)
+    tot = sv.samples
     g, se, per_seed = [], [], []
     for h, kind, ip, im in plan:
         plus = tot[ip] if ip is not None else tot[0]
@@ -234,18 +238,22 @@ def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL):
         g.append(diff.mean())
         se.append(_se_mean(diff))
         per_seed.append(diff)
-    return GradientEstimate(float(tot[0].mean()), np.asarray(g), np.asarray(se),
-                            float(len(designs)), "fd", tuple(vary),
-                            tuple(p[1] for p in plan), _se_mean(tot[0]), np.stack(per_seed, axis=1),
-                            prep.settle_s, _capped(prep, x))
+    summary = problem.summarise(sv, 0)
+    return GradientEstimate(summary["value"], np.asarray(g), np.asarray(se),
+                            float(len(designs) * len(problem.points)), "fd", tuple(vary),
+                            tuple(p[1] for p in plan), summary["stderr"],
+                            np.stack(per_seed, axis=1), sv.settle_s, sv.capped[0], summary,
+                            sv.n_particles[0])
 
 
-def _spsa(spec, x, vary, c_rel=DEFAULT_STEP_REL, directions=4, seed=0):
+def _spsa(spec, x, vary, c_rel=DEFAULT_STEP_REL, directions=4, seed=0, problem=None):
+    problem = problem if problem is not None else DesignProblem(spec)
+    bounds = problem.bounds()
     x = _design_tuple(x)
     rng = np.random.default_rng(seed)
     scale = np.asarray([abs(x[INDEX[v]]) for v in vary])
     deltas = rng.choice([-1.0, 1.0], size=(directions, len(vary)))
-    sides = [_side(x[INDEX[v]], c_rel * scale[i], v) for i, v in enumerate(vary)]
+    sides = [_side(x[INDEX[v]], c_rel * scale[i], v, bounds) for i, v in enumerate(vary)]
     one_sided = any(s != "central" for s in sides)
     if one_sided:  # components of bounded variables point into the box; + side only
         for i, s in enumerate(sides):
@@ -258,8 +266,8 @@ def _spsa(spec, x, vary, c_rel=DEFAULT_STEP_REL, directions=4, seed=0):
             for i, v in enumerate(vary):
                 d[INDEX[v]] = x[INDEX[v]] + sgn * c_rel * scale[i] * dlt[i]
             designs.append(tuple(d))
-    prep, tot = _stencil_eval(spec, designs)
-    seeds_tot = np.asarray(per_cycle(prep, tot))
+    sv = problem.stencil(designs)
+    seeds_tot = sv.samples
     tot = seeds_tot.mean(axis=1)  # ensemble means, common packings
     samples = []
     for j, dlt in enumerate(deltas):
@@ -271,9 +279,11 @@ def _spsa(spec, x, vary, c_rel=DEFAULT_STEP_REL, directions=4, seed=0):
     samples = np.asarray(samples)
     se = samples.std(axis=0, ddof=1) / math.sqrt(directions) if directions > 1 else np.full(len(vary), np.nan)
     stencil = tuple(s if s != "central" else ("one-sided" if one_sided else "central") for s in sides)
-    return GradientEstimate(float(tot[0]), samples.mean(axis=0), se, float(len(designs)), "spsa",
-                            tuple(vary), stencil, _se_mean(seeds_tot[0]), settle_s=prep.settle_s,
-                            capped=_capped(prep, x))
+    summary = problem.summarise(sv, 0)
+    return GradientEstimate(summary["value"], samples.mean(axis=0), se,
+                            float(len(designs) * len(problem.points)), "spsa",
+                            tuple(vary), stencil, summary["stderr"], settle_s=sv.settle_s,
+                            capped=sv.capped[0], summary=summary, n_particles=sv.n_particles[0])
 
 
 def settled_states(prep: Prepared, x):
@@ -354,12 +364,22 @@ def estimate_gradient(name: str, spec: DesignSpec, x, vary=("diameter",), **opti
         options: estimator options — ``fd``: ``h_rel`` (step relative to the value, default
             :data:`DEFAULT_STEP_REL` = 0.05; one-sided at a bound); ``spsa``: ``c_rel`` (relative,
             0.05), ``directions``, ``seed``; ``windowed``: ``window_blocks``, ``windows``;
-            ``forward``/``reverse``: none.
+            ``forward``/``reverse``: none. ``fd`` and ``spsa`` also take ``problem``: a
+            :class:`gearpd_jax.design.goals.DesignProblem` (objective, operating points,
+            aggregate, mass budget) whose per-seed values they difference (default: the
+            dissipation at ``spec``'s point); the others differentiate that dissipation only.
     """
     if name not in ESTIMATORS:
         raise ValueError(f"estimator: unknown estimator {name!r}; expected one of {ESTIMATORS}")
     vary = tuple(vary)
     _check_vary(vary, x)
+    problem = options.get("problem")
+    if problem is not None and name not in ("fd", "spsa"):
+        if not problem.plain:
+            raise ValueError(f"estimator: {name!r} differentiates the dissipation at one operating "
+                             f"point; the objective {problem.objective!r} over "
+                             f"{len(problem.points)} point(s) needs fd or spsa")
+        options = {k: v for k, v in options.items() if k != "problem"}
     if name == "fd":
         return _fd(spec, x, vary, **options)
     if name == "spsa":

@@ -440,11 +440,13 @@ def start_state(prep: Prepared, model, pos):
 
 class MemberResult(NamedTuple):
     """One member's measurement: dissipated energy (J), cumulative dissipation per block (B,)
-    over the window, and the health flag (pair overflow, skin violation or non-finite)."""
+    over the window, the health flag (pair overflow, skin violation or non-finite) and the
+    carrier's ∫ a_hole² dt over the window ((m/s²)²·s; 0 without the carrier, Eq. 17)."""
 
     dissipated: jnp.ndarray
     per_block: jnp.ndarray
     bad: jnp.ndarray
+    carrier_a2: jnp.ndarray | float = 0.0
 
 
 def settle_member(prep: Prepared, model, pos, checkpoint: bool = True):
@@ -463,7 +465,7 @@ def measure_member(model, s, n_blocks: int, checkpoint: bool = True, backend=Non
     # a block's path is checked by the rebuild after it: the window's last block is checked here
     last = _pairs.skin_violated(s.pairs, model.skin, model.occupancy)
     bad = health_code(led) | jnp.where(last, 2, 0).astype(jnp.int32)
-    return s, MemberResult(led.dissipated, per_block, bad)
+    return s, MemberResult(led.dissipated, per_block, bad, led.carrier_a2)
 
 
 def member_dissipation(prep: Prepared, x, pos, angle, checkpoint: bool = True) -> MemberResult:
@@ -474,11 +476,14 @@ def member_dissipation(prep: Prepared, x, pos, angle, checkpoint: bool = True) -
 
 
 def ensemble_dissipation(prep: Prepared, x, checkpoint: bool = True):
-    """Per-seed dissipation summed over holes (S,), J, a bad flag (S,), and the per-seed
-    cumulative dissipation at each block end of the window (S, B), J; vmapped (pure)."""
+    """Per-seed dissipation summed over holes (S,), J, a bad flag (S,), the per-seed
+    cumulative dissipation at each block end of the window (S, B), J, and the carrier's
+    ∫ a_hole² dt averaged over the holes (S,), (m/s²)²·s (zeros without the carrier); vmapped
+    (pure)."""
     def per_seed(pos):
         res = jax.vmap(lambda a: member_dissipation(prep, x, pos, a, checkpoint))(prep.angles)
-        return jnp.sum(res.dissipated), jnp.max(res.bad), jnp.sum(res.per_block, axis=0)
+        return (jnp.sum(res.dissipated), jnp.max(res.bad), jnp.sum(res.per_block, axis=0),
+                jnp.mean(jnp.asarray(res.carrier_a2) + jnp.zeros_like(res.dissipated)))
 
     return jax.vmap(per_seed)(prep.pos)
 
@@ -592,12 +597,14 @@ def rerun_settings(prep: Prepared) -> dict:
 
 
 def run_stencil(spec: DesignSpec, designs, n_slots=None, prep: Prepared | None = None,
-                what="design evaluation", windows: list | None = None):
+                what="design evaluation", windows: list | None = None,
+                carrier: list | None = None):
     """Per-seed totals of each design of a stencil with one slot set and common packings:
     ``(prep, [tot (S,), …])``. A tripped health flag (pair-list overflow, skin violation,
     non-finite energy) re-runs the stencil once with :func:`rerun_settings`; tripping again raises
     ``FloatingPointError`` naming the flags — never a silently wrong number. ``windows``: a list
-    that receives each design's per-seed cumulative window (S, B) (:func:`window_stationarity`)."""
+    that receives each design's per-seed cumulative window (S, B) (:func:`window_stationarity`);
+    ``carrier``: a list that receives each design's per-seed carrier ∫ a² dt (S,)."""
     prep = prep if prep is not None else prepare(spec, designs, n_slots=n_slots)
     for attempt in (0, 1):
         fn = jitted_ensemble(prep)
@@ -612,6 +619,8 @@ def run_stencil(spec: DesignSpec, designs, n_slots=None, prep: Prepared | None =
             continue
         if windows is not None:
             windows.extend(np.asarray(o[2]) for o in outs if len(o) > 2)
+        if carrier is not None:
+            carrier.extend(np.asarray(o[3]) for o in outs if len(o) > 3)
         return prep, [np.asarray(o[0]) for o in outs]
     raise AssertionError("unreachable")
 

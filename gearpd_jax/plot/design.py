@@ -61,7 +61,8 @@ def plot_search(result: dict, iterates=None):
         iterates: rows of ``iterates.jsonl`` (``design``, ``objective`` in J per mesh cycle,
             ``start``, ``iteration``); default: none drawn.
 
-    Left: dissipation per mesh cycle (J) vs diameter (mm), the sweep with ± one standard error
+    Left: the objective (dissipation per mesh cycle, J, or the result's ``objective``) vs
+    diameter (mm), the sweep with ± one standard error
     over the ensemble (capped counts hollow), the search's iterates joined in order; right: the
     cost of each in simulation-equivalents.
     """
@@ -69,8 +70,9 @@ def plot_search(result: dict, iterates=None):
 
     curve = result["bruteforce"]["curve"]
     d = np.array([c["diameter_mm"] for c in curve], float)
-    e = np.array([c["dissipated_per_cycle_J"] for c in curve], float)
-    se = np.array([c.get("stderr_per_cycle_J", 0.0) for c in curve], float)
+    # the problem's objective (``value``) where the result has one, else the dissipation
+    e = np.array([c.get("value", c.get("dissipated_per_cycle_J")) for c in curve], float)
+    se = np.array([c.get("stderr", c.get("stderr_per_cycle_J", 0.0)) for c in curve], float)
     capped = np.array([str(c.get("status", "")).startswith("capped") for c in curve])
     fig, (ax, axc) = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True,
                                   gridspec_kw={"width_ratios": [3, 1]})
@@ -94,7 +96,9 @@ def plot_search(result: dict, iterates=None):
     ax.axvline(result["bruteforce"]["optimum_diameter_mm"], color="C0", lw=1, ls=":",
                label=f"brute-force optimum {result['bruteforce']['optimum_diameter_mm']:.2f} mm")
     ax.set_xlabel("particle diameter (mm)")
-    ax.set_ylabel("dissipation per mesh cycle (J)")
+    obj = result.get("objective", {"name": "dissipation", "unit": "J per mesh cycle"})
+    ax.set_ylabel(f"{obj['name']} ({obj['unit']})" if obj["name"] != "dissipation"
+                  else "dissipation per mesh cycle (J)")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     costs = [result["cost_simulation_equivalents"], result["bruteforce"]["cost_simulation_equivalents"]]

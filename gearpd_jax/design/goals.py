@@ -1,0 +1,339 @@
+"""What a design search optimises: an objective, over operating points, under a mass budget.
+
+A :class:`DesignProblem` is a :class:`~gearpd_jax.design.objective.DesignSpec` (the ensemble,
+settle, window, hole, model) plus
+
+* ``objective`` (:data:`OBJECTIVES`), per seed of the ensemble:
+
+  - ``dissipation`` — energy dissipated in the particles per mesh cycle, J (maximised);
+  - ``damping-effect`` — De = 1 − ∫a_p² dt / ∫a_e² dt (Eq. 17): the hole on the equivalent
+    carrier (Eq. 2, two-way coupled; ``carrier`` is switched on), a_p the hole's absolute
+    tangential acceleration with the particles, a_e without them over the same window with the
+    same scheme and excitation (the empty run is computed once per operating point, dt and
+    window and reused by every design), averaged over the holes; dimensionless, maximised;
+  - ``carrier-rms`` — the carrier's rms acceleration √(∫a_p² dt / T) over the window T, m/s²
+    (minimised);
+  - ``specific-dissipation`` — ``dissipation`` per gram of particles over all holes,
+    J per mesh cycle per g (maximised).
+
+  The carrier's natural period is 0.1–0.2 s and its damping ratio ~1e-3 (Eqs. 9–12): the empty
+  carrier starts at rest, rings and does not decay within any DEM window, so De compares the two
+  runs over the same window from the same start; it is meaningful as a comparison of designs at
+  equal settle and window, and it needs windows of several carrier periods to rank them.
+
+* ``points`` — operating points ``(rpm, load_class)``; several points are one compiled batch
+  (:func:`gearpd_jax.design.batch.evaluate_speeds`: one program for points × seeds × holes, with
+  the shared time step, cadence, table grid and settle of :func:`~gearpd_jax.design.batch.speed_settings`).
+  One point with the ``dissipation`` objective runs the one-point path
+  (:func:`~gearpd_jax.design.objective.run_stencil`), bitwise the figures of earlier studies.
+
+* ``aggregate`` over the points — ``mean``: the per-seed mean over the points (the packings are
+  common to every point, so the standard error is over the seeds of that mean); ``worst``: the
+  point whose ensemble mean is worst at the stencil's centre design (lowest for a maximised
+  objective, highest for a minimised one), and its per-seed values: the value of ``min`` (or
+  ``max``) and a subgradient of it (the active point's gradient; where two points are within
+  their noise the active one can alternate from iterate to iterate).
+
+* ``max_added_mass_g`` — the particle mass over all holes at most M grams. On the bulk-fraction
+  count rule the mass is ``holes · ψ · φ_bed · V_hole · ρ``, independent of d, so the budget is
+  an upper bound on the filling rate (:meth:`DesignProblem.fill_bounds`) — a projection: the
+  search's box and every finite-difference stencil stay inside it. A capped count (more spheres
+  than pack) weighs less than the bound; the reported ``added_mass_g`` is that of the count run.
+
+Values per seed go to the finite-difference estimators (``fd``, ``spsa``) through
+:meth:`DesignProblem.stencil`; the autodiff and windowed estimators differentiate the
+dissipation of one point only.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from gearpd_jax.design.objective import (
+    BOUNDS,
+    RERUN_EXTRA_CAPACITY,
+    DesignSpec,
+    counts,
+    per_cycle,
+    rerun_cadence,
+    run_stencil,
+    window_stationarity,
+)
+
+
+class Objective(NamedTuple):
+    """``sense`` +1 (maximised) or −1 (minimised), ``unit``, ``carrier``: needs the carrier."""
+
+    name: str
+    sense: int
+    unit: str
+    carrier: bool
+
+
+OBJECTIVES = {o.name: o for o in (
+    Objective("dissipation", +1, "J per mesh cycle", False),
+    Objective("damping-effect", +1, "1 (De, Eq. 17)", True),
+    Objective("carrier-rms", -1, "m/s^2", True),
+    Objective("specific-dissipation", +1, "J per mesh cycle per g", False),
+)}
+AGGREGATES = ("mean", "worst")
+
+
+class StencilValues(NamedTuple):
+    """Per-seed objective values of a stencil of designs.
+
+    ``per_point`` (Q, P, S) in the objective's unit for every operating point, design, seed;
+    ``samples`` (P, S) what the estimators difference (the aggregate: the mean over points, or
+    the active point's values); ``active`` the index of the worst point at the centre (``None``
+    for the mean); ``settle_s`` the settle the stencil ran, s; ``capped`` per design;
+    ``n_particles`` per design (after the cap); ``steady`` the centre's window stationarity per
+    point (True/False/None)."""
+
+    per_point: np.ndarray
+    samples: np.ndarray
+    active: int | None
+    settle_s: float
+    capped: tuple
+    n_particles: tuple
+    steady: tuple
+
+
+def _se(a) -> float:
+    a = np.asarray(a, float)
+    return float(a.std(ddof=1) / math.sqrt(len(a))) if len(a) > 1 else float("nan")
+
+
+@dataclasses.dataclass(frozen=True)
+class DesignProblem:
+    """A design objective over operating points under a mass budget (module docstring).
+
+    Attributes:
+        spec: the ensemble, settle, window, hole and model (its ``rpm`` / ``load_class`` are the
+            single operating point when ``points`` is empty).
+        objective: one of :data:`OBJECTIVES`.
+        points: operating points ``((rpm, load_class), …)``; empty: ``spec``'s one point.
+        aggregate: ``mean`` or ``worst`` (:data:`AGGREGATES`).
+        max_added_mass_g: particle mass budget over all holes, g (``None``: none).
+    """
+
+    spec: DesignSpec
+    objective: str = "dissipation"
+    points: tuple = ()
+    aggregate: str = "mean"
+    max_added_mass_g: float | None = None
+
+    def __post_init__(self):
+        if self.objective not in OBJECTIVES:
+            raise ValueError(f"objective: unknown objective {self.objective!r}; expected one of "
+                             f"{tuple(OBJECTIVES)}")
+        if self.aggregate not in AGGREGATES:
+            raise ValueError(f"aggregate: expected one of {AGGREGATES}, got {self.aggregate!r}")
+        pts = tuple((float(r), int(lc)) for r, lc in self.points) if self.points else (
+            (float(self.spec.rpm), int(self.spec.load_class)),)
+        for rpm, lc in pts:
+            if not (math.isfinite(rpm) and rpm > 0):
+                raise ValueError(f"rpm: speeds must be positive, got {rpm}")
+            if not 1 <= lc <= 7:
+                raise ValueError(f"load_class: expected 1–7 (the paper's Table 3), got {lc}")
+        if len(set(pts)) != len(pts):
+            raise ValueError(f"rpm: an operating point is given twice in {pts}")
+        object.__setattr__(self, "points", pts)
+        spec = self.spec
+        if OBJECTIVES[self.objective].carrier and not spec.config.get("carrier", False):
+            spec = dataclasses.replace(spec, config={**spec.config, "carrier": True})
+        if pts[0] != (spec.rpm, spec.load_class):
+            spec = dataclasses.replace(spec, rpm=pts[0][0], load_class=pts[0][1])
+        object.__setattr__(self, "spec", spec)
+        m = self.max_added_mass_g
+        if m is not None:
+            if not (isinstance(m, (int, float)) and math.isfinite(m) and m > 0):
+                raise ValueError(f"max_added_mass_g: expected a positive mass in g, got {m!r}")
+            lo = BOUNDS["fill"][0]
+            if self.fill_bounds()[1] < lo:
+                raise ValueError(
+                    f"max_added_mass_g: {m:g} g is below the lightest bed the bounds allow "
+                    f"({self.mass_at_fill(lo):.4g} g at the lowest filling rate {lo}); no design "
+                    "satisfies it")
+
+    @property
+    def sense(self) -> int:
+        return OBJECTIVES[self.objective].sense
+
+    @property
+    def plain(self) -> bool:
+        """The one-point dissipation problem (the path of earlier studies)."""
+        return self.objective == "dissipation" and len(self.points) == 1
+
+    # -- mass ---------------------------------------------------------------------------------
+
+    def _hole(self, diameter_mm=3.0):
+        cfg = self.spec.base_config(diameter_mm, 0.6, 0.7)
+        return (cfg.hole_diameter_mm * 0.5e-3, cfg.hole_depth_mm * 1e-3, cfg.count_fraction,
+                cfg.density)
+
+    def mass_at_fill(self, fill: float) -> float:
+        """Particle mass over all holes at filling rate ``fill`` (uncapped bulk count), g."""
+        r, depth, frac, rho = self._hole()
+        return 1e3 * self.spec.holes * fill * frac * math.pi * r * r * depth * rho
+
+    def added_mass_g(self, diameter_mm: float, n_particles: float) -> float:
+        """Mass of ``n_particles`` spheres of ``diameter_mm`` in every hole, g."""
+        rho = self._hole(diameter_mm)[3]
+        return 1e3 * self.spec.holes * n_particles * rho * math.pi * (diameter_mm * 1e-3) ** 3 / 6
+
+    def fill_bounds(self) -> tuple[float, float]:
+        """The filling rate's bounds under the mass budget (the design bound otherwise)."""
+        lo, hi = BOUNDS["fill"]
+        if self.max_added_mass_g is None:
+            return lo, hi
+        return lo, min(hi, self.max_added_mass_g / self.mass_at_fill(1.0))
+
+    def bounds(self) -> dict:
+        """:data:`~gearpd_jax.design.objective.BOUNDS` with the fill bound of the budget."""
+        return {**BOUNDS, "fill": self.fill_bounds()}
+
+    def check_design(self, design: dict, flag: str = "fill") -> None:
+        """``ValueError`` naming ``flag`` when ``design['fill']`` exceeds the mass budget."""
+        hi = self.fill_bounds()[1]
+        if self.max_added_mass_g is not None and design["fill"] > hi * (1 + 1e-12):
+            raise ValueError(
+                f"{flag}: {design['fill']:g} puts {self.mass_at_fill(design['fill']):.4g} g of "
+                f"particles in the {self.spec.holes} hole(s), over the budget "
+                f"--max-added-mass-g {self.max_added_mass_g:g} (the largest fill within it: "
+                f"{hi:.4g})")
+
+    # -- evaluation ---------------------------------------------------------------------------
+
+    def _values(self, dissipation_per_cycle, a2, window_s, a2_empty, mass_g):
+        """Per-seed objective values from the per-seed dissipation per cycle (J), the carrier's
+        ∫a² dt ((m/s²)²·s), the window (s), the empty carrier's ∫a² dt and the mass (g)."""
+        if self.objective == "dissipation":
+            return np.asarray(dissipation_per_cycle, float)
+        if self.objective == "specific-dissipation":
+            return np.asarray(dissipation_per_cycle, float) / mass_g
+        if self.objective == "carrier-rms":
+            return np.sqrt(np.asarray(a2, float) / window_s)
+        if not a2_empty > 0:
+            raise FloatingPointError("damping-effect: the carrier without particles did not move "
+                                     "over the window (∫a_e² dt = 0); De is undefined")
+        return 1.0 - np.asarray(a2, float) / a2_empty
+
+    def stencil(self, designs) -> StencilValues:
+        """Per-seed objective values of ``designs`` ``[(d_mm, fill, e[, mu]), …]`` (the first is
+        the centre) at every operating point, common packings (one slot set)."""
+        designs = [tuple(float(v) for v in x) for x in designs]
+        if self.plain:
+            return self._plain_stencil(designs)
+        return self._batch_stencil(designs)
+
+    def _plain_stencil(self, designs) -> StencilValues:
+        win: list = []
+        prep, tots = run_stencil(self.spec, designs, what="finite-difference stencil", windows=win)
+        vals, caps, ns = [], [], []
+        for x, tot in zip(designs, tots):
+            n_eff, _, capped = counts(prep, x[0], x[1])
+            vals.append(self._values(np.asarray(per_cycle(prep, np.asarray(tot))), None, None,
+                                     None, self.added_mass_g(x[0], n_eff)))
+            caps.append(capped)
+            ns.append(n_eff)
+        per_point = np.stack(vals)[None]
+        steady = (window_stationarity(prep, win[0]).steady,) if win else (None,)
+        return StencilValues(per_point, per_point[0], None, float(prep.settle_s), tuple(caps),
+                             tuple(ns), steady)
+
+    def _batch_stencil(self, designs) -> StencilValues:
+        from gearpd_jax.design.batch import evaluate_speeds, prepare_speeds, speed_settings
+
+        settings = speed_settings(self.spec, self.points, designs[0])
+        extra = 4
+        for attempt in (0, 1):
+            batch = prepare_speeds(self.spec, self.points, designs, settings=settings,
+                                   extra_capacity=extra)
+            try:
+                evs = [evaluate_speeds(self.spec, self.points, *x, batch=batch, devices=1)
+                       for x in designs]
+            except FloatingPointError:
+                if attempt:
+                    raise
+                # the documented re-run (objective.rerun_settings): more head-room, half cadence
+                settings = dict(settings, rebuild_every=rerun_cadence(settings["rebuild_every"]))
+                extra = RERUN_EXTRA_CAPACITY
+                continue
+            break
+        a2e = self._empty_a2(batch) if OBJECTIVES[self.objective].carrier else [None] * len(self.points)
+        per_point = np.empty((len(self.points), len(designs), len(self.spec.seeds)))
+        for p, (x, ev) in enumerate(zip(designs, evs)):
+            mass = self.added_mass_g(x[0], ev.n_particles)
+            for q in range(len(self.points)):
+                a2 = ev.carrier_a2_per_seed[q] if ev.carrier_a2_per_seed is not None else None
+                per_cycle_J = ev.per_seed_J[q] * (batch.preps[q].mesh_period
+                                                  / batch.preps[q].measured_time)
+                per_point[q, p] = self._values(per_cycle_J, a2, ev.measured_s, a2e[q], mass)
+        samples, active = self._aggregate(per_point)
+        steady = tuple(None if evs[0].window is None else w.steady for w in evs[0].window or ())
+        return StencilValues(per_point, samples, active, float(evs[0].settle_s),
+                             tuple(ev.capped for ev in evs), tuple(ev.n_particles for ev in evs),
+                             steady or (None,) * len(self.points))
+
+    def _empty_a2(self, batch) -> list:
+        """∫a_e² dt of the carrier without particles over each point's window (Eq. 17)."""
+        import jax.numpy as jnp
+
+        from gearpd_jax.dem.carrier import empty_carrier_a2
+        from gearpd_jax.simulation import _empty_a2_jit
+
+        out = []
+        for prep in batch.preps:
+            m = prep.model
+            steps = prep.model.rebuild_every
+            out.append(float(_empty_a2_jit(empty_carrier_a2)(
+                m.carrier, m.excitation, m.cavity.pitch_radius, m.dt, jnp.zeros_like(m.dt),
+                int(prep.meas_blocks * steps), int(prep.settle_blocks * steps))))
+        return out
+
+    def _aggregate(self, per_point):
+        if len(self.points) == 1:
+            return per_point[0], None
+        if self.aggregate == "mean":
+            return per_point.mean(axis=0), None
+        centre = per_point[:, 0].mean(axis=1)  # (Q,) ensemble means of the centre design
+        active = int(np.argmin(self.sense * centre))
+        return per_point[active], active
+
+    def summarise(self, sv: StencilValues, k: int = 0) -> dict:
+        """Design ``k`` of a stencil: the aggregate value and its s.e., the per-point values,
+        the mass and the constraint status (the ``optimum`` block of a result)."""
+        agg = sv.samples[k]
+        pts = []
+        for q, (rpm, lc) in enumerate(self.points):
+            v = sv.per_point[q, k]
+            pts.append({"rpm": rpm, "load_class": lc, "value": float(v.mean()),
+                        "stderr": _se(v), "steady": sv.steady[q] if q < len(sv.steady) else None})
+        if self.aggregate == "worst" and len(self.points) > 1:
+            means = sv.per_point[:, k].mean(axis=1)
+            q = int(np.argmin(self.sense * means))
+            value, se = float(means[q]), _se(sv.per_point[q, k])
+        else:
+            value, se = float(agg.mean()), _se(agg)
+        return {"value": value, "stderr": se, "points": pts}
+
+    def constraint(self, design: dict, n_particles: float) -> dict:
+        """The mass budget's status at ``design`` with ``n_particles`` spheres per hole."""
+        mass = self.added_mass_g(design["diameter"], n_particles)
+        out = {"added_mass_g": mass, "max_added_mass_g": self.max_added_mass_g}
+        if self.max_added_mass_g is None:
+            out["status"] = "unconstrained"
+        else:
+            hi = self.fill_bounds()[1]
+            active = design["fill"] >= hi * (1 - 1e-9) and hi < BOUNDS["fill"][1]
+            out["status"] = ("active (fill on the budget's bound)" if active else
+                             "satisfied") if mass <= self.max_added_mass_g * (1 + 1e-9) else "violated"
+            out["fill_upper_bound"] = hi
+        return out
+
+
+__all__ = ["AGGREGATES", "OBJECTIVES", "DesignProblem", "Objective", "StencilValues"]

@@ -1,0 +1,220 @@
+"""Design objectives, operating points, aggregates and the mass budget (gearpd_jax.design.goals).
+
+The objectives are checked against an independent computation: ``simulate`` runs (its own
+chunked rollout, pair allocation, carrier-free reference run and summary) started from the same
+packings as the design path, at a design whose particle count is an integer (where the design
+path's relaxation is exact), with the design path's time step, cadence, settle and window. The
+search's reported optimum, for a robust (two-speed) damping-effect and a worst-case carrier-rms
+problem, equals the value those runs give at the optimum's design."""
+
+import argparse
+import json
+import math
+
+import numpy as np
+import pytest
+
+import gearpd_jax as gp
+from gearpd_jax.design import batch as B
+from gearpd_jax.design import goals as G
+from gearpd_jax.design import objective as D
+from optimize._search import search
+
+CFG = {"hole_depth_mm": 10.0, "hole_diameter_mm": 10.0, "sine_accel": 1000.0, "carrier": True}
+SPEC = D.DesignSpec(rpm=600.0, excitation="sine", seeds=(0, 1), settle=1.5e-3, duration=1e-3,
+                    config=CFG)
+K = 7  # 4 mm spheres in the 10 mm × 10 mm hole
+FILL_K = K / float(D.continuous_count(4e-3, 1.0, 5e-3, 10e-3, 0.6))  # the fill of exactly K
+POINTS = ((600.0, 4), (900.0, 4))
+
+
+def _independent(problem, x):
+    """Per point and seed, from ``simulate`` at the design path's packings and settings:
+    dissipation per cycle (J), De, the carrier's rms acceleration (m/s²)."""
+    if problem.plain:
+        preps = [D.prepare(problem.spec, [x])]
+    else:
+        settings = B.speed_settings(problem.spec, problem.points, x)
+        preps = B.prepare_speeds(problem.spec, problem.points, [x], settings=settings).preps
+    out = np.empty((len(preps), len(problem.spec.seeds), 3))
+    for q, (p, (rpm, lc)) in enumerate(zip(preps, problem.points)):
+        for s in range(len(problem.spec.seeds)):
+            cfg = problem.spec.base_config(*x).replace(
+                rpm=rpm, load_class=lc, seed=s, settle=float(p.settle_s),
+                duration=float(p.measured_time), dt=float(p.model.dt))
+            pos = np.asarray(p.pos[s][:K])
+            sm = gp.simulate(cfg, progress=False, log=lambda m: None,
+                             rebuild_every=p.model.rebuild_every,
+                             start={"pos": pos, "vel": np.zeros_like(pos),
+                                    "angvel": np.zeros_like(pos)}).summary
+            assert sm["n_particles"] == K
+            out[q, s] = (sm["dissipated_per_cycle_J"], sm["carrier"]["De"],
+                         sm["carrier"]["accel_rms_m_s2"])
+    return out
+
+
+def _expected(problem, ind, x):
+    """The problem's aggregate from the independent per-seed values."""
+    col = {"dissipation": 0, "specific-dissipation": 0, "damping-effect": 1, "carrier-rms": 2}
+    v = ind[:, :, col[problem.objective]]
+    if problem.objective == "specific-dissipation":
+        v = v / (1e3 * K * 7850.0 * math.pi * (x[0] * 1e-3) ** 3 / 6)
+    if problem.aggregate == "worst" and len(problem.points) > 1:
+        means = v.mean(axis=1)
+        return float(means[np.argmin(problem.sense * means)])
+    return float(v.mean(axis=0).mean())
+
+
+@pytest.fixture(scope="module")
+def searched():
+    """Two searches over restitution (the count stays K): damping-effect, mean over two speeds,
+    and carrier-rms, worst case over them; their optima evaluated independently."""
+    out = {}
+    for obj, agg in (("damping-effect", "mean"), ("carrier-rms", "worst")):
+        prob = G.DesignProblem(SPEC, obj, POINTS, agg)
+        res = search(SPEC, {"diameter": 4.0, "fill": FILL_K, "restitution": 0.7}, ("restitution",),
+                     steps=2, learning_rate=0.3, progress=False, problem=prob)
+        x = (4.0, FILL_K, res.design["restitution"])
+        out[obj] = (prob, res, x, _independent(prob, x))
+    return out
+
+
+@pytest.mark.parametrize("obj", ["damping-effect", "carrier-rms"])
+def test_search_optimum_equals_independent_simulate_runs(searched, obj):
+    prob, res, x, ind = searched[obj]
+    assert res.iterations == 2 and res.cost == pytest.approx(2 * 3 * len(POINTS))
+    assert res.value == pytest.approx(_expected(prob, ind, x), rel=1e-6, abs=1e-9)
+    assert math.isfinite(res.stderr) and res.stderr > 0
+    pts = res.summary["points"]
+    assert [(p["rpm"], p["load_class"]) for p in pts] == list(POINTS)
+    col = 1 if obj == "damping-effect" else 2
+    for q, p in enumerate(pts):
+        assert p["value"] == pytest.approx(ind[q, :, col].mean(), rel=1e-6, abs=1e-9)
+    if obj == "carrier-rms":  # the worst case of a minimised objective: the larger rms
+        assert res.value == pytest.approx(max(p["value"] for p in pts))
+        assert prob.sense == -1
+    else:
+        assert res.value == pytest.approx(np.mean([p["value"] for p in pts]))
+        assert all(abs(p["value"]) < 1 for p in pts)
+
+
+@pytest.mark.parametrize("obj", ["dissipation", "specific-dissipation", "damping-effect"])
+def test_one_point_objectives_equal_independent_simulate_runs(searched, obj):
+    x = searched["damping-effect"][2]
+    prob = G.DesignProblem(SPEC, obj)
+    sv = prob.stencil([x])
+    assert sv.per_point.shape == (1, 1, 2) and sv.n_particles == (K,) and sv.capped == (False,)
+    ind = _independent(prob, x)
+    assert prob.summarise(sv)["value"] == pytest.approx(_expected(prob, ind, x), rel=1e-6,
+                                                       abs=1e-12)
+    assert prob.plain == (obj == "dissipation")
+
+
+def test_mass_budget_bounds_the_fill_and_is_reported():
+    prob = G.DesignProblem(SPEC, "dissipation", max_added_mass_g=2.0)
+    per_fill_g = 1e3 * 0.6 * math.pi * 5e-3**2 * 10e-3 * 7850.0  # bulk bed of ψ = 1, one hole
+    assert prob.mass_at_fill(1.0) == pytest.approx(per_fill_g)
+    assert prob.fill_bounds() == (0.2, pytest.approx(2.0 / per_fill_g))
+    assert prob.bounds()["diameter"] == D.BOUNDS["diameter"]
+    # the bulk count's mass does not depend on d
+    for d in (2.0, 3.0, 4.0):
+        n = float(D.continuous_count(d * 1e-3, 0.5, 5e-3, 10e-3, 0.6))
+        assert prob.added_mass_g(d, n) == pytest.approx(prob.mass_at_fill(0.5))
+    hi = prob.fill_bounds()[1]
+    with pytest.raises(ValueError, match="^--fill: 0.6 puts .* over the budget --max-added-mass-g 2"):
+        prob.check_design({"diameter": 4.0, "fill": 0.6}, "--fill")
+    n_hi = float(D.continuous_count(4e-3, hi, 5e-3, 10e-3, 0.6))
+    st = prob.constraint({"diameter": 4.0, "fill": hi}, n_hi)
+    assert st["status"].startswith("active") and st["added_mass_g"] == pytest.approx(2.0)
+    assert prob.constraint({"diameter": 4.0, "fill": 0.3}, n_hi * 0.3 / hi)["status"] == "satisfied"
+    assert G.DesignProblem(SPEC).constraint({"diameter": 4.0, "fill": 0.3}, 3.0)["status"] == \
+        "unconstrained"
+    # a budget below the lightest bed is refused, naming the argument
+    with pytest.raises(ValueError, match="^max_added_mass_g: .*no design satisfies it"):
+        G.DesignProblem(SPEC, max_added_mass_g=0.1 * prob.mass_at_fill(0.2))
+    # the search's box and its stencils stay inside the budget
+    from gearpd_jax.design import estimators as E
+
+    calls = []
+
+    def fake_stencil(self, designs):
+        calls.append(designs)
+        v = np.asarray([[d[1], d[1] + 1e-3] for d in designs])  # rises with the fill
+        return G.StencilValues(v[None], v, None, 0.0, (False,) * len(designs),
+                               (n_hi,) * len(designs), (None,))
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(G.DesignProblem, "stencil", fake_stencil)
+    try:
+        res = search(SPEC, {"diameter": 4.0, "fill": 0.3, "restitution": 0.7}, ("fill",),
+                     steps=8, progress=False, problem=prob)
+        est = E.estimate_gradient("fd", SPEC, (4.0, hi, 0.7), ("fill",), problem=prob)
+    finally:
+        mp.undo()
+    assert res.design["fill"] == pytest.approx(hi)
+    assert max(d[1] for c in calls for d in c) <= hi * (1 + 1e-12)
+    assert est.stencil == ("backward",)
+
+
+def test_worst_case_picks_the_worst_point_for_either_sense():
+    per_point = np.array([[[1.0, 1.2]], [[0.5, 0.7]], [[2.0, 2.2]]])  # (Q=3, P=1, S=2)
+    pts = ((400.0, 4), (800.0, 4), (1200.0, 4))
+    mx = G.DesignProblem(SPEC, "dissipation", pts, "worst")
+    mn = G.DesignProblem(SPEC, "carrier-rms", pts, "worst")
+    s, a = mx._aggregate(per_point)
+    assert a == 1 and np.allclose(s, [[0.5, 0.7]])
+    s, a = mn._aggregate(per_point)
+    assert a == 2 and np.allclose(s, [[2.0, 2.2]])
+    s, a = G.DesignProblem(SPEC, "dissipation", pts, "mean")._aggregate(per_point)
+    assert a is None and np.allclose(s, [[3.5 / 3, 4.1 / 3]])
+    # De (Eq. 17) from the carrier's ∫a² dt with and without particles
+    de = G.DesignProblem(SPEC, "damping-effect")._values(None, np.array([0.8, 1.0]), 1.0, 1.0, 1.0)
+    assert np.allclose(de, [0.2, 0.0])
+    with pytest.raises(FloatingPointError, match="^damping-effect:"):
+        G.DesignProblem(SPEC, "damping-effect")._values(None, np.array([0.8]), 1.0, 0.0, 1.0)
+
+
+def test_bad_problems_name_the_argument():
+    for kw, name in (({"objective": "loudness"}, "objective"), ({"aggregate": "median"}, "aggregate"),
+                     ({"points": ((600.0, 9),)}, "load_class"),
+                     ({"points": ((600.0, 4), (600.0, 4))}, "rpm"),
+                     ({"points": ((-1.0, 4),)}, "rpm"),
+                     ({"max_added_mass_g": -1.0}, "max_added_mass_g")):
+        with pytest.raises(ValueError, match=f"^{name}:"):
+            G.DesignProblem(SPEC, **kw)
+    # carrier objectives switch the carrier on; the first point becomes the spec's
+    p = G.DesignProblem(D.DesignSpec(excitation="sine"), "carrier-rms", ((900.0, 2), (600.0, 4)))
+    assert p.spec.config["carrier"] is True and (p.spec.rpm, p.spec.load_class) == (900.0, 2)
+
+
+def test_cli_objective_options(tmp_path, capsys):
+    from optimize._cli import add_arguments, main, run
+
+    toml = tmp_path / "model.toml"
+    toml.write_text("hole_depth_mm = 10.0\nhole_diameter_mm = 10.0\nsine_accel = 1000.0\n")
+    base = ["--excitation", "sine", "--seeds", "2", "--no-progress", "--config", str(toml),
+            "--settle", "1.5e-3", "--duration", "1e-3", "--diameter-mm", "4",
+            "--fill", f"{FILL_K:.12f}", "--vary", "restitution"]
+    argv = base + ["--objective", "damping-effect", "--rpm", "600,900", "--aggregate", "worst",
+                   "--max-added-mass-g", "3", "--steps", "1", "--json", "--out", str(tmp_path / "o")]
+    assert main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["objective"] == {"name": "damping-effect", "unit": "1 (De, Eq. 17)",
+                                "sense": "maximise"}
+    assert out["aggregate"] == "worst"
+    assert out["operating_points"] == [{"rpm": 600.0, "load_class": 4}, {"rpm": 900.0, "load_class": 4}]
+    o = out["optimum"]
+    assert len(o["points"]) == 2 and o["value"] == pytest.approx(min(p["value"] for p in o["points"]))
+    assert o["added_mass_g"] == pytest.approx(1e3 * K * 7850.0 * math.pi * 4e-3**3 / 6)
+    assert o["max_added_mass_g"] == 3.0 and o["status"] == "satisfied"
+    assert "dissipated_per_cycle_J" not in o
+    p = argparse.ArgumentParser()
+    add_arguments(p)
+    for extra, flag in ((["--max-added-mass-g", "1"], "--fill"),
+                        (["--max-added-mass-g", "0.01"], "--max-added-mass-g"),
+                        (["--load-class", "2,x"], "--load-class"),
+                        (["--rpm", "600,600"], "--rpm"),
+                        (["--objective", "carrier-rms", "--estimator", "forward"], "--estimator"),
+                        (["--rpm", "600,900", "--target-stderr", "0.1"], "--target-stderr")):
+        with pytest.raises(ValueError, match=f"^{flag}:"):
+            run(p.parse_args(base + extra))
