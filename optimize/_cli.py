@@ -96,6 +96,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--holes", type=int, default=1, help="1 or the gear's 8 holes (default 1)")
     add_target_arguments(p, "evaluate the optimum found (and each brute-force design) again with "
                          "more seeds")
+    p.add_argument("--confirm-seeds", type=int, default=0, metavar="N",
+                   help="evaluate the search's optimum (and the grid's, with --compare-bruteforce) "
+                        "once more on N fresh packings (seeds --seeds … --seeds+N−1), so that "
+                        "the reported figure is not the best of noisy evaluations (default 0: "
+                        "no confirmation)")
     p.add_argument("--settle", type=settle_arg, default="auto",
                    help="auto (default: the settle a pilot run of the centre design needs to "
                         "reach a stationary dissipation per cycle, shared by its stencil) or a "
@@ -245,6 +250,10 @@ def run(args) -> dict:
         raise ValueError(f"--target-stderr: expected a relative standard error in (0, 1), got {target}")
     if target is not None and max_seeds < args.seeds:
         raise ValueError(f"--max-seeds: expected at least --seeds ({args.seeds}), got {max_seeds}")
+    confirm = getattr(args, "confirm_seeds", 0) or 0
+    if confirm < 0 or (confirm == 1):
+        raise ValueError(f"--confirm-seeds: expected 0 or at least 2 fresh packings (a standard "
+                         f"error needs two), got {confirm}")
     if target is not None and not problem.plain:
         raise ValueError("--target-stderr: growing the ensemble is supported for --objective "
                          "dissipation at one operating point")
@@ -325,10 +334,35 @@ def run(args) -> dict:
         # the search's value over the grid best's (maximised) or the grid best's over the
         # search's (minimised): 1 = as good, below 1 = worse
         ratio = (found / best if obj.sense > 0 else best / found) if best > 0 and found > 0 else None
+        g_se = bf.get("optimum", {}).get("stderr")
+        if g_se is None:
+            g_se = next((r["stderr"] for r in bf["curve"]
+                         if r["diameter_mm"] == bf["optimum_diameter_mm"]
+                         and r["fill"] == bf["optimum_fill"]), None)
         out["comparison"] = {
             "search_over_grid_best": ratio,
+            # the search's value minus the grid best's, signed so that > 0 is better, and the
+            # combined standard error of the two (same seeds: conservative)
+            "search_minus_grid_best": obj.sense * (found - best),
+            "difference_stderr": (math.hypot(out["optimum"]["stderr"], g_se)
+                                  if g_se is not None else None),
             "cost_ratio": res.cost / bf["cost_simulation_equivalents"],
         }
+    if confirm:
+        t_c = time.perf_counter()
+        designs = {"optimum": res.design}
+        if args.compare_bruteforce:
+            designs["bruteforce"] = {"diameter": bf["optimum_diameter_mm"], "fill": bf["optimum_fill"],
+                                     "restitution": bf.get("optimum", {}).get("restitution",
+                                                                              args.restitution)}
+            if args.friction is not None:
+                designs["bruteforce"]["friction"] = args.friction
+        conf = confirm_designs(problem, designs, args.seeds, confirm)
+        out["wall_s"]["confirmation"] = time.perf_counter() - t_c
+        out["optimum"]["confirmation"] = conf["optimum"]
+        if "bruteforce" in conf:
+            out["bruteforce"]["confirmation"] = conf["bruteforce"]
+        out["cost_confirmation_simulation_equivalents"] = float(len(designs) * len(problem.points))
     if args.out:
         _write_or_fallback(os.path.join(args.out, "result.json"), lambda p: _dump_json(p, out))
     if plot is not None:
@@ -336,6 +370,24 @@ def run(args) -> dict:
 
         fig = plot_search(out, res.log)
         _write_or_fallback(plot, lambda p: fig.savefig(p, dpi=120))
+    return out
+
+
+def confirm_designs(problem, designs: dict, first_seed: int, n: int) -> dict:
+    """Each design of ``designs`` (name → design dict) evaluated on the fresh packings
+    ``first_seed … first_seed + n − 1`` (the problem's objective and points): ``{name: {"seeds",
+    "value", "stderr", "points"}}`` — the figure of the chosen design free of the selection
+    among noisy evaluations (the winner's curse)."""
+    import dataclasses
+
+    fresh = dataclasses.replace(problem, spec=dataclasses.replace(
+        problem.spec, seeds=tuple(range(first_seed, first_seed + n))))
+    out = {}
+    for name, d in designs.items():
+        x = (d["diameter"], d["fill"], d["restitution"]) + (
+            (d["friction"],) if d.get("friction") is not None else ())
+        summ = fresh.summarise(fresh.stencil([x]), 0)
+        out[name] = {"seeds": [first_seed, first_seed + n - 1], **summ}
     return out
 
 
@@ -376,6 +428,10 @@ def print_result(out: dict, as_json: bool) -> None:
     for pt in o.get("points", []) if agg else []:
         print(f"  {pt['rpm']:g} rpm, load class {pt['load_class']}: {pt['value']:.4g} ± "
               f"{pt['stderr']:.2g}")
+    if "confirmation" in o:
+        c = o["confirmation"]
+        print(f"  on fresh seeds {c['seeds'][0]}–{c['seeds'][1]}: {c['value']:.4g} ± "
+              f"{c['stderr']:.2g} {obj['unit']}")
     if "added_mass_g" in o:
         budget = o.get("max_added_mass_g")
         print(f"added mass: {o['added_mass_g']:.4g} g" + (
@@ -396,7 +452,10 @@ def print_result(out: dict, as_json: bool) -> None:
     if "comparison" in out:
         c = out["comparison"]
         ratio = c["search_over_grid_best"]
-        print(f"search / grid best: {'n/a' if ratio is None else f'{ratio:.3f}'}, "
+        diff, dse = c.get("search_minus_grid_best"), c.get("difference_stderr")
+        gap = "" if diff is None else (f", search − grid best {diff:.3g}"
+                                       + ("" if dse is None else f" ± {dse:.2g}"))
+        print(f"search / grid best: {'n/a' if ratio is None else f'{ratio:.3f}'}{gap}, "
               f"cost ratio {c['cost_ratio']:.2f}")
 
 

@@ -196,7 +196,8 @@ def test_cli_objective_options(tmp_path, capsys):
             "--settle", "1.5e-3", "--duration", "1e-3", "--diameter-mm", "4",
             "--fill", f"{FILL_K:.12f}", "--vary", "restitution"]
     argv = base + ["--objective", "damping-effect", "--rpm", "600,900", "--aggregate", "worst",
-                   "--max-added-mass-g", "3", "--steps", "1", "--json", "--out", str(tmp_path / "o")]
+                   "--max-added-mass-g", "3", "--steps", "1", "--confirm-seeds", "2", "--json",
+                   "--out", str(tmp_path / "o")]
     assert main(argv) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["objective"] == {"name": "damping-effect", "unit": "1 (De, Eq. 17)",
@@ -208,6 +209,15 @@ def test_cli_objective_options(tmp_path, capsys):
     assert o["added_mass_g"] == pytest.approx(1e3 * K * 7850.0 * math.pi * 4e-3**3 / 6)
     assert o["max_added_mass_g"] == 3.0 and o["status"] == "satisfied"
     assert "dissipated_per_cycle_J" not in o
+    # the optimum once more on fresh packings (seeds 2, 3): the problem's value there
+    c = o["confirmation"]
+    assert c["seeds"] == [2, 3] and out["cost_confirmation_simulation_equivalents"] == 2.0
+    fresh = G.DesignProblem(D.DesignSpec(rpm=600.0, excitation="sine", seeds=(2, 3), settle=1.5e-3,
+                                         duration=1e-3, config={k: v for k, v in CFG.items()
+                                                                if k != "carrier"}),
+                            "damping-effect", POINTS, "worst")
+    x = (o["diameter_mm"], o["fill"], o["restitution"])
+    assert c["value"] == pytest.approx(fresh.summarise(fresh.stencil([x]))["value"], rel=1e-12)
     p = argparse.ArgumentParser()
     add_arguments(p)
     for extra, flag in ((["--max-added-mass-g", "1"], "--fill"),
@@ -215,6 +225,7 @@ def test_cli_objective_options(tmp_path, capsys):
                         (["--load-class", "2,x"], "--load-class"),
                         (["--rpm", "600,600"], "--rpm"),
                         (["--objective", "carrier-rms", "--estimator", "forward"], "--estimator"),
-                        (["--rpm", "600,900", "--target-stderr", "0.1"], "--target-stderr")):
+                        (["--rpm", "600,900", "--target-stderr", "0.1"], "--target-stderr"),
+                        (["--confirm-seeds", "1"], "--confirm-seeds")):
         with pytest.raises(ValueError, match=f"^{flag}:"):
             run(p.parse_args(base + extra))
