@@ -44,7 +44,9 @@ class SimulationConfig:
         restitution: coefficient of restitution e in (0, 1].
         friction: sliding friction μ ≥ 0.
         rolling_friction: rolling friction μ_r ≥ 0 (0 switches rolling resistance off).
-        youngs_modulus, poisson, density: particle material (steel).
+        youngs_modulus, poisson, density: particle material (steel). A mapping given to
+            :meth:`from_dict` (a TOML file, the command line's ``--material``) may name one of
+            :data:`MATERIALS` as ``material`` instead; it sets these three.
         wall_youngs_modulus, wall_poisson: the gear's steel (40Cr).
         rpm: gear speed.
         load_class: the paper's load class 1–7 (gear excitation only).
@@ -134,14 +136,14 @@ class SimulationConfig:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> SimulationConfig:
-        """Build from a mapping whose keys are field names (``-`` accepted for ``_``)."""
+        """Build from a mapping whose keys are field names (``-`` accepted for ``_``); a
+        ``material`` key names a row of :data:`MATERIALS` (:func:`expand_material`)."""
         names = {f.name for f in dataclasses.fields(cls)}
         clean = {}
-        for k, v in d.items():
-            key = k.replace("-", "_")
-            if key not in names:
+        for k, v in expand_material({k.replace("-", "_"): v for k, v in d.items()}).items():
+            if k not in names:
                 raise ValueError(f"config: unknown key {k!r}")
-            clean[key] = v
+            clean[k] = v
         return cls(**clean)
 
     @classmethod
@@ -171,6 +173,31 @@ class SimulationConfig:
 
 #: Configurations shipped with the package (``gearpd_jax/configs/NAME.toml``), by name.
 SHIPPED = ("xiao2016-paper",)
+
+#: Particle materials by name: density (kg/m³), Young's modulus (Pa), Poisson ratio. Steel is the
+#: default of :class:`SimulationConfig`; the tungsten heavy alloy is a 90 % W grade (ASTM B777
+#: class 1, typical datasheet values: 17.0 g/cm³, 320 GPa); lead is the handbook's pure lead
+#: (11.34 g/cm³, 16 GPa, ν 0.44). Restitution and friction stay separate design variables.
+MATERIALS = {
+    "steel": {"density": 7850.0, "youngs_modulus": 206e9, "poisson": 0.28},
+    "tungsten-alloy": {"density": 17000.0, "youngs_modulus": 320e9, "poisson": 0.28},
+    "lead": {"density": 11340.0, "youngs_modulus": 16e9, "poisson": 0.44},
+}
+
+
+def expand_material(d: dict[str, Any]) -> dict[str, Any]:
+    """``d`` with a ``material`` name replaced by its :data:`MATERIALS` fields; ``ValueError``
+    naming ``material`` for an unknown name or when ``d`` also sets one of those fields."""
+    if d.get("material") is None:
+        return {k: v for k, v in d.items() if k != "material"}
+    name = d["material"]
+    if name not in MATERIALS:
+        raise ValueError(f"material: unknown material {name!r}; expected one of {tuple(MATERIALS)}")
+    both = [k for k in MATERIALS[name] if d.get(k) is not None]
+    if both:
+        raise ValueError(f"material: {name!r} sets {', '.join(both)}; give either the material "
+                         "or the values")
+    return {k: v for k, v in d.items() if k != "material"} | MATERIALS[name]
 #: Keys a sweep or a search sets itself (its design variables and operating point).
 DESIGN_KEYS = ("diameter_mm", "fill", "restitution", "rpm", "load_class", "excitation", "settle",
                "duration", "seed")
@@ -199,7 +226,7 @@ def read_toml(path) -> dict:
     if "simulate" in data and isinstance(data["simulate"], dict):
         data = data["simulate"]
     SimulationConfig.from_dict(data)  # unknown keys and bad values, named
-    return {k.replace("-", "_"): v for k, v in data.items()}
+    return expand_material({k.replace("-", "_"): v for k, v in data.items()})
 
 
 def design_config(path) -> dict:

@@ -229,3 +229,25 @@ def test_cli_objective_options(tmp_path, capsys):
                         (["--confirm-seeds", "1"], "--confirm-seeds")):
         with pytest.raises(ValueError, match=f"^{flag}:"):
             run(p.parse_args(base + extra))
+
+
+def test_material_sets_the_three_fields_and_weighs_in_the_budget():
+    from gearpd_jax.cli.options import add_model_arguments, model_config
+    from gearpd_jax.config import MATERIALS, SimulationConfig
+
+    cfg = SimulationConfig.from_dict({"material": "tungsten-alloy"})
+    assert (cfg.density, cfg.youngs_modulus, cfg.poisson) == (17000.0, 320e9, 0.28)
+    with pytest.raises(ValueError, match="^material: 'lead' sets density"):
+        SimulationConfig.from_dict({"material": "lead", "density": 8000.0})
+    with pytest.raises(ValueError, match="^material: unknown material 'wood'"):
+        SimulationConfig.from_dict({"material": "wood"})
+    p = argparse.ArgumentParser()
+    add_model_arguments(p)
+    kw = model_config(p.parse_args(["--material", "lead"]))
+    assert kw == MATERIALS["lead"]
+    spec = D.DesignSpec(excitation="sine", config={**CFG, **kw})
+    lead = G.DesignProblem(spec, max_added_mass_g=2.0)
+    steel = G.DesignProblem(SPEC, max_added_mass_g=2.0)
+    # the same budget allows a fill lower by the density ratio
+    assert lead.fill_bounds()[1] == pytest.approx(steel.fill_bounds()[1] * 7850.0 / 11340.0)
+    assert lead.added_mass_g(4.0, 1.0) == pytest.approx(1e3 * 11340.0 * math.pi * 4e-3**3 / 6)

@@ -82,6 +82,9 @@ def _config_from_args(args):
     from gearpd_jax.config import SimulationConfig  # noqa: PLC0415
 
     base = SimulationConfig.from_toml(args.config).to_dict() if args.config else {}
+    if getattr(args, "material", None) is not None:  # the option overrides the file's values
+        for k in ("density", "youngs_modulus", "poisson"):
+            base.pop(k, None)
     for _, key, _, _ in SIM_OPTIONS:
         v = getattr(args, key)
         if v is not None:

@@ -108,6 +108,9 @@ def grid_configs(args) -> list:
     if args.periods is not None and not args.periods > 0:
         raise ValueError(f"--periods: expected a positive number of mesh periods, got {args.periods}")
     base = SimulationConfig.from_toml(args.config).to_dict() if args.config else {}
+    if getattr(args, "material", None) is not None:  # the option overrides the file's values
+        for k in ("density", "youngs_modulus", "poisson"):
+            base.pop(k, None)
     for _, key, _, _ in SIM_OPTIONS:
         if key not in _GRID and getattr(args, key) is not None:
             base[key] = getattr(args, key)

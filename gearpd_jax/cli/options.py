@@ -37,6 +37,8 @@ SIM_OPTIONS = [
      "cycles of the excitation the automatic settle tests for stationarity, ≥ 4 (default 24: "
      "one gear revolution under the mesh excitation)"),
     ("--youngs-modulus", "youngs_modulus", float, "particle Young's modulus, Pa (default 206e9)"),
+    ("--material", "material", str, "particle material: steel, tungsten-alloy or lead (sets "
+     "density, Young's modulus and Poisson ratio; gearpd_jax.config.MATERIALS) (default steel)"),
     ("--dt", "dt", float, "time step, s (default: contact time / 20, capped by 0.3 Rayleigh times)"),
     ("--seed", "seed", int, "seed of the random initial packing (default 0)"),
     ("--precision", "precision", int, "floating-point bits, 64 or 32 (default 64)"),
@@ -129,7 +131,8 @@ def add_cluster_arguments(p) -> None:
 
 
 def add_model_arguments(p: argparse.ArgumentParser) -> None:
-    """``--config``, ``--law`` and ``--fill-basis`` (the model choices of ``gearpd simulate``)."""
+    """``--config``, ``--law``, ``--fill-basis`` and ``--material`` (the model choices of
+    ``gearpd simulate``)."""
     p.add_argument("--config", metavar="FILE.toml", default=None,
                    help="model keys from a TOML file as gearpd simulate reads it, or a shipped "
                    "configuration by name (xiao2016-paper: the paper's model); the design "
@@ -140,6 +143,9 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--fill-basis", default=None, choices=("bulk", "solid"),
                    help="how --fill counts spheres: bulk (N = ψ φ_bed V/v) or solid (N = ψ V/v, "
                    "capped at the densest packing) (default bulk)")
+    p.add_argument("--material", default=None, choices=("steel", "tungsten-alloy", "lead"),
+                   help="particle material (density, Young's modulus, Poisson ratio from "
+                   "gearpd_jax.config.MATERIALS; the mass budget weighs it) (default steel)")
 
 
 def model_config(args) -> dict:
@@ -153,7 +159,17 @@ def model_config(args) -> dict:
             cfg = design_config(args.config)
         except ValueError as e:
             raise ValueError(f"--config: {e}") from None
-    return cfg | {k: getattr(args, k) for k in ("law", "fill_basis") if getattr(args, k, None) is not None}
+    from gearpd_jax.config import expand_material
+
+    given = {k: getattr(args, k) for k in ("law", "fill_basis") if getattr(args, k, None) is not None}
+    material = getattr(args, "material", None)
+    if material is not None:  # the option overrides the file's material values
+        cfg = {k: v for k, v in cfg.items() if k not in ("density", "youngs_modulus", "poisson")}
+        try:
+            given |= expand_material({"material": material})
+        except ValueError as e:
+            raise ValueError(f"--{e}") from None
+    return cfg | given
 
 
 def default_excitation() -> str:
