@@ -21,7 +21,7 @@ from gearpd_jax.cli.options import (
 from gearpd_jax.config import settle_arg
 from gearpd_jax.outputs import check_out_dir, check_plot_path
 
-VARY = ("diameter", "fill", "restitution", "friction")
+VARY = ("diameter", "fill", "restitution", "friction", "rolling_friction")
 # gearpd_jax.design.estimators.ESTIMATORS and gearpd_jax.design.goals.OBJECTIVES / AGGREGATES,
 # spelled out so that --help does not import JAX
 ESTIMATOR_CHOICES = ("fd", "spsa", "windowed", "forward", "reverse")
@@ -51,7 +51,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "on d; default: no budget)")
     p.add_argument("--vary", default="diameter",
                    help="comma list of design variables to optimise: diameter,fill,restitution"
-                        "[,friction] (default diameter)")
+                        "[,friction][,rolling_friction] (default diameter)")
     p.add_argument("--compare-bruteforce", action="store_true",
                    help="also evaluate the brute-force grid (--grid-mm × --grid-fill × "
                         "--grid-restitution) on the same model and ensemble and report its optimum "
@@ -70,6 +70,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="start / fixed coefficient of restitution, within 0.3–0.95 (default 0.7)")
     p.add_argument("--friction", type=float, default=None,
                    help="sliding friction coefficient μ, fixed unless varied (default 0.3)")
+    p.add_argument("--rolling-friction", type=float, default=None,
+                   help="rolling friction coefficient μ_r within 0–0.1, fixed unless varied "
+                        "(default 0: off; 0.01 when varied without a start)")
     p.add_argument("--estimator", default="fd", choices=ESTIMATOR_CHOICES,
                    help="gradient estimator (default fd: central differences, one-sided with the "
                         "same step at a bound)")
@@ -157,6 +160,8 @@ def spec_from_args(args):
         cfg["hole_depth_mm"] = args.hole_depth_mm
     if getattr(args, "friction", None) is not None:
         cfg["friction"] = args.friction
+    if getattr(args, "rolling_friction", None) is not None:
+        cfg["rolling_friction"] = args.rolling_friction
     exc = args.excitation or default_excitation()
     try:
         return DesignSpec(rpm=rpm, load_class=load, excitation=exc, holes=args.holes,
@@ -195,13 +200,16 @@ def run(args) -> dict:
     for v in vary:
         if v not in VARY:
             raise ValueError(f"--vary: unknown design variable {v!r}; expected some of {VARY}")
-    if "friction" in vary and args.friction is None:
+    rolling = getattr(args, "rolling_friction", None)
+    if "rolling_friction" in vary and rolling is None:
+        rolling = args.rolling_friction = 0.01
+    if ("friction" in vary or rolling is not None) and args.friction is None:
         args.friction = 0.3
     try:
-        validate_design(args.diameter_mm, args.fill, args.restitution, args.friction)
+        validate_design(args.diameter_mm, args.fill, args.restitution, args.friction, rolling)
     except ValueError as e:
-        raise ValueError(f"--{str(e).split(':')[0].replace('diameter', 'diameter-mm')}:"
-                         f"{str(e).split(':', 1)[1]}") from None
+        name = str(e).split(':')[0].replace('diameter', 'diameter-mm').replace('_', '-')
+        raise ValueError(f"--{name}:{str(e).split(':', 1)[1]}") from None
     from gearpd_jax import cluster
 
     flags = dict(workers_flag="--workers", scheduler_flag="--scheduler")
@@ -221,6 +229,8 @@ def run(args) -> dict:
     start = {"diameter": args.diameter_mm, "fill": args.fill, "restitution": args.restitution}
     if args.friction is not None:
         start["friction"] = args.friction
+    if rolling is not None:
+        start["rolling_friction"] = rolling
     problem.check_design(start, "--fill")
     if not problem.plain and args.estimator not in ("fd", "spsa"):
         raise ValueError(f"--estimator: {args.estimator!r} differentiates the dissipation at one "
@@ -309,13 +319,16 @@ def run(args) -> dict:
     }
     if args.friction is not None:
         out["optimum"]["friction"] = res.design.get("friction", args.friction)
+    if rolling is not None:
+        out["optimum"]["rolling_friction"] = res.design.get("rolling_friction", rolling)
     if target is not None:  # the optimum's figure from an ensemble that meets the target
         from gearpd_jax.design.objective import evaluate_to_target
 
         t_ev = time.perf_counter()
         ev = evaluate_to_target(spec, res.design["diameter"], res.design["fill"],
                                 res.design["restitution"], res.design.get("friction"),
-                                target_stderr=target, max_seeds=max_seeds)
+                                target_stderr=target, max_seeds=max_seeds,
+                                rolling_friction=res.design.get("rolling_friction"))
         out["wall_s"]["target_stderr"] = time.perf_counter() - t_ev
         out["optimum"].update(dissipated_per_cycle_J=ev.dissipated_per_cycle_J,
                               stderr_per_cycle_J=ev.stderr_per_cycle_J, seeds=len(ev.per_seed_J),
@@ -357,6 +370,8 @@ def run(args) -> dict:
                                                                               args.restitution)}
             if args.friction is not None:
                 designs["bruteforce"]["friction"] = args.friction
+            if rolling is not None:
+                designs["bruteforce"]["rolling_friction"] = rolling
         conf = confirm_designs(problem, designs, args.seeds, confirm)
         out["wall_s"]["confirmation"] = time.perf_counter() - t_c
         out["optimum"]["confirmation"] = conf["optimum"]
@@ -384,8 +399,8 @@ def confirm_designs(problem, designs: dict, first_seed: int, n: int) -> dict:
         problem.spec, seeds=tuple(range(first_seed, first_seed + n))))
     out = {}
     for name, d in designs.items():
-        x = (d["diameter"], d["fill"], d["restitution"]) + (
-            (d["friction"],) if d.get("friction") is not None else ())
+        x = (d["diameter"], d["fill"], d["restitution"]) + tuple(
+            d[k] for k in ("friction", "rolling_friction") if d.get(k) is not None)
         summ = fresh.summarise(fresh.stencil([x]), 0)
         out[name] = {"seeds": [first_seed, first_seed + n - 1], **summ}
     return out

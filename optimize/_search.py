@@ -148,7 +148,8 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
         learning_rate = DEFAULT_LEARNING_RATE[transform]
     if not (isinstance(learning_rate, (int, float)) and learning_rate > 0):
         raise ValueError(f"learning_rate: expected a positive number, got {learning_rate!r}")
-    names = [n for n in ("diameter", "fill", "restitution", "friction") if n in start]
+    names = [n for n in ("diameter", "fill", "restitution", "friction", "rolling_friction")
+             if n in start]
     opts = dict(estimator_options or {})
     log, total_cost, iters = [], 0.0, 0
     best = None  # (value, design, estimate)
@@ -273,7 +274,9 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
     if not math.isfinite(best_se):
         # Standard error of the objective at the best design: an ensemble evaluation (the
         # estimators without one differentiate the one-point dissipation only).
-        ev = evaluate_design(problem.spec, *[best[1][n] for n in names])
+        xb = [best[1][n] for n in names]
+        ev = evaluate_design(problem.spec, *xb[:4],
+                             rolling_friction=xb[4] if len(xb) > 4 else None)
         total_cost += 1.0
         best_value, best_se = ev.dissipated_per_cycle_J, ev.stderr_per_cycle_J
         n_best = float(ev.n_particles)
@@ -301,7 +304,7 @@ def tied_with(top: dict, rows: list, k: float = 2.0, *, sense: int = 1,
 
 
 def grid_row(point, *, spec, friction, multi, target_stderr, max_seeds,
-             problem: DesignProblem | None = None) -> dict:
+             problem: DesignProblem | None = None, rolling_friction=None) -> dict:
     """One brute-force point ``(d, ψ, e)``: :func:`evaluate_design` (or, with ``target_stderr``,
     :func:`evaluate_to_target`) as a row of the curve; a design the packing generator cannot
     place is a row with its reason as ``status``. Every row has ``value`` and ``stderr`` (the
@@ -314,11 +317,13 @@ def grid_row(point, *, spec, friction, multi, target_stderr, max_seeds,
         row["restitution"] = e
     t0 = time.perf_counter()
     if problem is not None and not problem.plain:
-        return _problem_row(row, problem, (d, f, e) + (() if friction is None else (friction,)), t0)
+        return _problem_row(row, problem, (d, f, e) + (() if friction is None else (friction,))
+                            + (() if rolling_friction is None else (rolling_friction,)), t0)
     try:
-        ev = (evaluate_design(spec, d, f, e, friction) if target_stderr is None
+        ev = (evaluate_design(spec, d, f, e, friction, rolling_friction=rolling_friction)
+              if target_stderr is None
               else evaluate_to_target(spec, d, f, e, friction, target_stderr=target_stderr,
-                                      max_seeds=max_seeds))
+                                      max_seeds=max_seeds, rolling_friction=rolling_friction))
     except ValueError as err:  # the packing generator cannot place the particles
         row.update({"dissipated_per_cycle_J": None, "stderr_per_cycle_J": None,
                     "n_particles": None, "status": str(err)})
@@ -374,7 +379,8 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
                problem: DesignProblem | None = None) -> dict:
     """Ensemble objective on the Cartesian grid diameters × fills × restitutions, each point
     evaluated like the search's (:func:`evaluate_design` with the same ``spec``: seeds, settle,
-    duration; friction ``base.get("friction")``); one simulation-equivalent per point.
+    duration; friction ``base.get("friction")``, rolling friction ``base.get("rolling_friction")``);
+    one simulation-equivalent per point.
 
     ``fills`` / ``restitutions``: ``None`` keeps ``base["fill"]`` / ``base["restitution"]``
     fixed (then only the diameter is swept, the 1-D form). Always returns
@@ -411,7 +417,8 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
 
         bar = tqdm(total=len(pts), desc="bruteforce", unit="case", file=sys.stderr, leave=False)
     kw = dict(spec=spec, friction=base.get("friction"), multi=multi,
-              target_stderr=target_stderr, max_seeds=max_seeds, problem=problem)
+              target_stderr=target_stderr, max_seeds=max_seeds, problem=problem,
+              rolling_friction=base.get("rolling_friction"))
     if client is None:
         done = ((i, grid_row(pt, **kw)) for i, pt in enumerate(pts))
     else:

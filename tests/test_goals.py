@@ -251,3 +251,24 @@ def test_material_sets_the_three_fields_and_weighs_in_the_budget():
     # the same budget allows a fill lower by the density ratio
     assert lead.fill_bounds()[1] == pytest.approx(steel.fill_bounds()[1] * 7850.0 / 11340.0)
     assert lead.added_mass_g(4.0, 1.0) == pytest.approx(1e3 * 11340.0 * math.pi * 4e-3**3 / 6)
+
+
+def test_rolling_friction_is_a_design_variable_equal_to_simulate():
+    """x = (d, ψ, e, μ, μ_r): the design path with rolling resistance equals simulate at the same
+    packings; a stencil whose centre has μ_r = 0 switches the static rolling term on for its
+    μ_r > 0 points (a forward difference of h = 5 % of the range)."""
+    from gearpd_jax.design import estimators as E
+
+    x = (4.0, FILL_K, 0.7, 0.3, 0.05)
+    prob = G.DesignProblem(SPEC, "dissipation")
+    sv = prob.stencil([x, x[:4] + (0.0,)])
+    ind = _independent(prob, x)
+    assert sv.samples[0].mean() == pytest.approx(ind[0, :, 0].mean(), rel=1e-6)
+    assert not np.allclose(sv.samples[0], sv.samples[1])  # the rolling term acts
+    est = E.estimate_gradient("fd", SPEC, x[:4] + (0.0,), ("rolling_friction",), problem=prob)
+    assert est.stencil == ("forward",) and est.cost == 2.0 and np.isfinite(est.grad[0])
+    assert est.grad[0] != 0.0
+    with pytest.raises(ValueError, match="^rolling_friction:"):
+        D.validate_design(4.0, 0.5, 0.7, None, 0.01)
+    with pytest.raises(ValueError, match="^rolling_friction: 0.2 is outside"):
+        D.validate_design(4.0, 0.5, 0.7, 0.3, 0.2)

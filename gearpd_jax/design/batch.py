@@ -55,6 +55,7 @@ from gearpd_jax.design.objective import (
     Prepared,
     check_bad,
     counts,
+    design_tuple,
     member_dissipation,
     neutral,
     pilot_settle,
@@ -321,6 +322,7 @@ def _se(a, axis):
 
 
 def evaluate_speeds(spec: DesignSpec, rpms, diameter_mm, fill, restitution, friction=None, *,
+                    rolling_friction=None,
                     grad: str | None = None, vary=("diameter", "fill", "restitution"),
                     devices=None, chunk="auto", checkpoint: bool = True,
                     settings: dict | None = None, batch: SpeedBatch | None = None) -> SpeedEvaluation:
@@ -346,7 +348,8 @@ def evaluate_speeds(spec: DesignSpec, rpms, diameter_mm, fill, restitution, fric
     """
     if grad not in GRAD_MODES:
         raise ValueError(f"grad: expected one of {GRAD_MODES}, got {grad!r}")
-    x = (float(diameter_mm), float(fill), float(restitution)) + (() if friction is None else (float(friction),))
+    x = tuple(float(v) for v in design_tuple(diameter_mm, fill, restitution, friction,
+                                             rolling_friction))
     vary = tuple(vary)
     for v in vary:
         if v not in INDEX or INDEX[v] >= len(x):

@@ -17,7 +17,8 @@ simulation-equivalents (one ensemble forward evaluation of one design at one ope
   The tool for calibrating contact parameters on impacts.
 * ``fd`` — central finite differences of the ensemble mean with common random packings (the same
   seeds and initial positions on both sides, one slot set for the stencil); the standard error is
-  that of the per-seed paired differences. Unbiased up to O(h²) for the ensemble-mean objective at
+  that of the per-seed paired differences; the step is ``h = h_rel · |x|`` (``h_rel`` × the
+  variable's range where x = 0, e.g. a friction coefficient on its lower bound). Unbiased up to O(h²) for the ensemble-mean objective at
   any horizon; costs 2 evaluations per variable. Where ``x ± h`` would leave the design bounds
   (an iterate on or within ``h`` of a bound) that variable's stencil is one-sided with the same
   ``h``: forward ``(f(x+h) - f(x))/h`` at a lower bound, backward at an upper bound (O(h) bias,
@@ -119,7 +120,8 @@ def _check_vary(vary, x):
         if v not in INDEX:
             raise ValueError(f"vary: unknown design variable {v!r}; expected {tuple(INDEX)}")
         if INDEX[v] >= len(x):
-            raise ValueError(f"vary: {v!r} needs the design to include it (friction as a 4th entry)")
+            raise ValueError(f"vary: {v!r} needs the design to include it (x = (d, ψ, e, μ, μ_r): "
+                             "friction as a 4th entry, rolling friction as a 5th)")
 
 
 def _scale(name):
@@ -188,6 +190,13 @@ def _autodiff(spec, x, vary, mode, prep=None):
                             settle_s=prep.settle_s, capped=_capped(prep, x))
 
 
+def _step(x, rel, name, bounds=None):
+    """The difference step ``rel · |x|``, or ``rel`` × the range where ``x`` is 0 (a friction
+    coefficient on its lower bound)."""
+    lo, hi = (bounds or BOUNDS)[name]
+    return rel * abs(x) if x != 0 else rel * (hi - lo)
+
+
 def _side(x, h, name, bounds=None):
     """``central`` if ``x ± h`` stays in the bounds of ``name`` (``bounds``: a dict like
     :data:`BOUNDS`, e.g. with a mass budget's fill bound), else the one side that does."""
@@ -216,7 +225,7 @@ def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL, problem=None):
     plan = []  # (h, kind, index of the + design or None, index of the - design or None)
     for v in vary:
         k = INDEX[v]
-        h = h_rel * abs(x[k])
+        h = _step(x[k], h_rel, v, bounds)
         kind = _side(x[k], h, v, bounds)
         idx = []
         for sgn, ok in ((1, kind != "backward"), (-1, kind != "forward")):
@@ -251,7 +260,7 @@ def _spsa(spec, x, vary, c_rel=DEFAULT_STEP_REL, directions=4, seed=0, problem=N
     bounds = problem.bounds()
     x = _design_tuple(x)
     rng = np.random.default_rng(seed)
-    scale = np.asarray([abs(x[INDEX[v]]) for v in vary])
+    scale = np.asarray([_step(x[INDEX[v]], 1.0, v, bounds) for v in vary])
     deltas = rng.choice([-1.0, 1.0], size=(directions, len(vary)))
     sides = [_side(x[INDEX[v]], c_rel * scale[i], v, bounds) for i, v in enumerate(vary)]
     one_sided = any(s != "central" for s in sides)

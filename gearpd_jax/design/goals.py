@@ -254,7 +254,8 @@ class DesignProblem:
             batch = prepare_speeds(self.spec, self.points, designs, settings=settings,
                                    extra_capacity=extra)
             try:
-                evs = [evaluate_speeds(self.spec, self.points, *x, batch=batch, devices=1)
+                evs = [evaluate_speeds(self.spec, self.points, *x[:4], batch=batch, devices=1,
+                                       rolling_friction=x[4] if len(x) > 4 else None)
                        for x in designs]
             except FloatingPointError:
                 if attempt:

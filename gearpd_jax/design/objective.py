@@ -1,7 +1,8 @@
 """The design relaxation and the design objective.
 
 Design variables (physical units of the CLI): particle diameter ``d`` (mm), filling rate ``ψ``,
-restitution ``e`` and, optionally, sliding friction ``μ``. Bounds (:data:`BOUNDS`) are handled by
+restitution ``e`` and, optionally, sliding friction ``μ`` and rolling friction ``μ_r`` (a design
+point ``x = (d, ψ, e[, μ[, μ_r]])``, :func:`design_tuple`). Bounds (:data:`BOUNDS`) are handled by
 the logistic transform ``x = lo + (hi - lo) σ(u)``, ``u ∈ ℝ`` (:func:`to_physical`,
 :func:`to_unconstrained`): the optimiser works on ``u``, every ``u`` is a feasible design.
 
@@ -68,6 +69,7 @@ BOUNDS = {
     "fill": (0.2, 0.95),
     "restitution": (0.3, 0.95),
     "friction": (0.0, 1.0),
+    "rolling_friction": (0.0, 0.1),
 }
 VARIABLES = tuple(BOUNDS)
 #: Position of each design variable in a design point x = (d_mm, fill, e[, mu]).
@@ -90,15 +92,29 @@ def to_unconstrained(x, name):
     return jnp.log(p) - jnp.log1p(-p)
 
 
-def validate_design(diameter_mm, fill, restitution, friction=None):
+def validate_design(diameter_mm, fill, restitution, friction=None, rolling_friction=None):
     """``ValueError`` naming the first design variable outside its bounds."""
+    if rolling_friction is not None and friction is None:
+        raise ValueError("rolling_friction: a design with rolling friction also gives the sliding "
+                         "friction (x = (d, ψ, e, μ, μ_r))")
     for name, v in (("diameter", diameter_mm), ("fill", fill), ("restitution", restitution),
-                    ("friction", friction)):
+                    ("friction", friction), ("rolling_friction", rolling_friction)):
         if v is None:
             continue
         lo, hi = BOUNDS[name]
         if not (isinstance(v, (int, float)) and math.isfinite(v) and lo <= v <= hi):
             raise ValueError(f"{name}: {v!r} is outside the design bounds [{lo}, {hi}]")
+
+
+def design_tuple(diameter_mm, fill, restitution, friction=None, rolling_friction=None) -> tuple:
+    """The design point ``x = (d_mm, ψ, e[, μ[, μ_r]])`` (:data:`INDEX`)."""
+    validate_design(diameter_mm, fill, restitution, friction, rolling_friction)
+    x = (diameter_mm, fill, restitution)
+    if friction is not None:
+        x += (friction,)
+    if rolling_friction is not None:
+        x += (rolling_friction,)
+    return x
 
 
 def continuous_count(diameter_m, fill, hole_radius, hole_depth, bed_fraction=0.6):
@@ -210,10 +226,13 @@ class DesignSpec:
             raise ValueError("seeds: need at least one seed")
         self.base_config(3.0, 0.6, 0.7)  # validates the rest
 
-    def base_config(self, diameter_mm, fill, restitution, friction=None) -> SimulationConfig:
+    def base_config(self, diameter_mm, fill, restitution, friction=None,
+                    rolling_friction=None) -> SimulationConfig:
         kw = dict(self.config)
         if friction is not None:
             kw["friction"] = friction
+        if rolling_friction is not None:
+            kw["rolling_friction"] = rolling_friction
         return SimulationConfig(diameter_mm=float(diameter_mm), fill=float(fill),
                                 restitution=float(restitution), rpm=float(self.rpm),
                                 load_class=int(self.load_class), excitation=self.excitation,
@@ -354,7 +373,7 @@ def _template_model(cfg: SimulationConfig, n_slots: int, table_dt: float | None)
 def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: float = 0.02,
             extra_capacity: int = 4, *, dt: float | None = None, rebuild_every: int | None = None,
             table_dt: float | None = None, settle: float | None = None) -> Prepared:
-    """Set up a stencil of designs ``[(d_mm, fill, e[, mu]), …]`` (the first is the centre:
+    """Set up a stencil of designs ``[(d_mm, fill, e[, mu[, mu_r]]), …]`` (the first is the centre:
     dt, cadence and skin come from it). ``n_slots`` defaults to the most any design needs,
     capped at the number the packing generator can place (see :func:`_packings`).
 
@@ -367,9 +386,8 @@ def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: flo
         validate_design(*x)
     spec = dataclasses.replace(spec, settle=float(settle) if settle is not None
                                else pilot_settle(spec, designs[0]))
-    d0, f0, e0 = designs[0][:3]
-    mu0 = designs[0][3] if len(designs[0]) > 3 else None
-    cfg = spec.base_config(d0, f0, e0, mu0)
+    d0 = designs[0][0]
+    cfg = spec.base_config(*designs[0])
     if dt is not None:
         cfg = cfg.replace(dt=float(dt))
     hole_r, depth = cfg.hole_diameter_mm * 0.5e-3, cfg.hole_depth_mm * 1e-3
@@ -384,7 +402,11 @@ def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: flo
     r_pack = max(max(x[0] for x in designs) * 0.5e-3, d0 * 0.5e-3 * (1 + r_margin))
     pos, n_cap = _packings(n_slots, r_pack, hole_r, depth, tuple(spec.seeds), explicit)
     n_slots = pos.shape[1]
-    model = _template_model(cfg, n_slots, table_dt)
+    # Rolling resistance is a static switch of the contact law (on when μ_r > 0): on for the
+    # whole stencil when any design has μ_r > 0 (a design at μ_r = 0 then has a zero torque).
+    mu_r = max([x[4] for x in designs if len(x) > 4], default=0.0)
+    model = _template_model(cfg if cfg.rolling_friction > 0 or mu_r <= 0
+                            else cfg.replace(rolling_friction=mu_r), n_slots, table_dt)
     model = dataclasses.replace(model, r_max=r_pack)
     if rebuild_every is not None:
         model = dataclasses.replace(model, rebuild_every=int(rebuild_every))
@@ -424,6 +446,8 @@ def design_model(prep: Prepared, x, angle):
     model = dataclasses.replace(model, occupancy=slot_weights(n_cont, n).astype(dtype))
     if len(x) > 3:
         model = eqx.tree_at(lambda mm: mm.friction, model, jnp.asarray(x[3], dtype))
+    if len(x) > 4:
+        model = eqx.tree_at(lambda mm: mm.rolling_friction, model, jnp.asarray(x[4], dtype))
     return model
 
 
@@ -633,9 +657,9 @@ def counts(prep: Prepared, diameter_mm, fill) -> tuple[float, float, bool]:
 
 
 def evaluate_design(spec: DesignSpec, diameter_mm, fill, restitution, friction=None,
-                    prep: Prepared | None = None) -> Evaluation:
+                    prep: Prepared | None = None, rolling_friction=None) -> Evaluation:
     """Ensemble objective of one design (host side: prepares, runs the vmapped ensemble)."""
-    x = (diameter_mm, fill, restitution) + (() if friction is None else (friction,))
+    x = design_tuple(diameter_mm, fill, restitution, friction, rolling_friction)
     win: list = []
     prep, (tot,) = run_stencil(spec, [x], prep=prep, windows=win)
     st = window_stationarity(prep, win[0])
@@ -649,7 +673,8 @@ def evaluate_design(spec: DesignSpec, diameter_mm, fill, restitution, friction=N
 
 
 def evaluate_to_target(spec: DesignSpec, diameter_mm, fill, restitution, friction=None, *,
-                       target_stderr: float, max_seeds: int = 32) -> Evaluation:
+                       target_stderr: float, max_seeds: int = 32,
+                       rolling_friction=None) -> Evaluation:
     """:func:`evaluate_design`, again with more seeds (0 … n−1, n from 1/√n scaling, at most
     ``max_seeds``; each ensemble run whole) until the standard error of the mean dissipation per
     cycle is at most ``target_stderr`` × the mean (``len(result.per_seed_J)`` seeds)."""
@@ -660,7 +685,8 @@ def evaluate_to_target(spec: DesignSpec, diameter_mm, fill, restitution, frictio
     if not (isinstance(max_seeds, int) and max_seeds >= n):
         raise ValueError(f"max_seeds: expected an integer ≥ the {n} seeds of spec, got {max_seeds!r}")
     while True:
-        ev = evaluate_design(spec, diameter_mm, fill, restitution, friction)
+        ev = evaluate_design(spec, diameter_mm, fill, restitution, friction,
+                             rolling_friction=rolling_friction)
         mean, se = ev.dissipated_per_cycle_J, ev.stderr_per_cycle_J
         rel = se / abs(mean) if mean and math.isfinite(se) else math.inf
         if rel <= target_stderr or n >= max_seeds:
