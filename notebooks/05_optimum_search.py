@@ -132,3 +132,56 @@ for by, rows in (("rpm", speed_rows), ("load_class", load_rows)):
               f"{', '.join(f'{d:g}' for d in o['tied_mm'])} mm "
               f"(grid {min(o['diameters_mm']):g}–{max(o['diameters_mm']):g} mm)")
         assert o["optimum_diameter_mm"] in o["tied_mm"]
+
+# %% [markdown]
+# ## A designer's objective: damping effect over a speed range, under a mass budget
+#
+# `gearpd optimize --objective damping-effect --rpm 400:1200:400 --load-class 4 --aggregate mean
+# --max-added-mass-g 12.5 --vary diameter,fill` (docs/design.md, "Objectives, operating points and
+# the mass budget"): De of Eq. 17 with the hole on the equivalent carrier, averaged over three
+# speeds evaluated as one compiled batch per design, the fill bounded by the mass the gear may
+# carry (12.5 g in the one hole: ψ ≤ 0.50 on the bulk count, whatever d), the search against a
+# grid with the same seeds. The recorded run is in
+# `benchmarks/results/robust_damping_effect_xiao2016_400-1200rpm_budget12.5g_2026-12-20/`
+# (`command.txt` has the command); `GEARPD_ROBUST_OUT` points this cell at your own run's `--out`.
+
+# %%
+robust_dir = pathlib.Path(os.environ.get("GEARPD_ROBUST_OUT", ROOT / "benchmarks" / "results" /
+                                         "robust_damping_effect_xiao2016_400-1200rpm_budget12.5g_2026-12-20"))
+if (robust_dir / "result.json").exists():
+    import matplotlib.pyplot as plt  # noqa: E402
+
+    rob = json.loads((robust_dir / "result.json").read_text())
+    rob_it = [json.loads(line) for line in (robust_dir / "iterates.jsonl").read_text().splitlines()
+              if line.strip()]
+    grid = rob["bruteforce"]["grid"]
+    fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
+    for k, f in enumerate(sorted({r["fill"] for r in grid})):
+        rows = sorted((r for r in grid if r["fill"] == f and r["value"] is not None),
+                      key=lambda r: r["diameter_mm"])
+        ax.errorbar([r["diameter_mm"] for r in rows], [r["value"] for r in rows],
+                    yerr=[r["stderr"] for r in rows], fmt="o-", capsize=3, color=f"C{k}",
+                    label=f"grid, ψ = {f:g}")
+    ok = [r for r in rob_it if "objective" in r]
+    ax.plot([r["design"]["diameter"] for r in ok], [r["objective"] for r in ok], "s--", color="C3",
+            label="search iterates (ψ varies)")
+    o = rob["optimum"]
+    ax.set(xlabel="particle diameter (mm)", ylabel="De, mean over 400/800/1200 rpm",
+           title=f"damping effect, load class 4, mass budget {o['max_added_mass_g']:g} g")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.savefig(FIGURES / "05_robust_damping_effect.png", dpi=120)
+    print(f"search optimum d = {o['diameter_mm']:.2f} mm, ψ = {o['fill']:.3f}: De = {o['value']:.4f} "
+          f"± {o['stderr']:.4f}, {o['added_mass_g']:.2f} g ({o['status']}), cost "
+          f"{rob['cost_simulation_equivalents']:.0f} sim-equivalents, {rob['wall_s']['search']:.0f} s")
+    for p in o["points"]:
+        print(f"  {p['rpm']:g} rpm: De = {p['value']:.4f} ± {p['stderr']:.4f}")
+    bfo = rob["bruteforce"]["optimum"]
+    print(f"grid optimum d = {bfo['diameter_mm']:g} mm, ψ = {bfo['fill']:g}: De = {bfo['value']:.4f} "
+          f"± {bfo['stderr']:.4f}, cost {rob['bruteforce']['cost_simulation_equivalents']:.0f} "
+          f"sim-equivalents, {rob['wall_s']['bruteforce']:.0f} s")
+    # the grid optimum is the best feasible grid value; every iterate respects the budget
+    assert bfo["value"] == max(r["value"] for r in grid if r["value"] is not None)
+    assert all(r["design"]["fill"] <= o["fill_upper_bound"] + 1e-12 for r in rob_it)
+else:
+    print(f"no recorded robust run in {robust_dir}")

@@ -26,7 +26,7 @@ VARY = ("diameter", "fill", "restitution", "friction", "rolling_friction")
 # spelled out so that --help does not import JAX
 ESTIMATOR_CHOICES = ("fd", "spsa", "windowed", "forward", "reverse")
 OBJECTIVE_CHOICES = ("dissipation", "damping-effect", "carrier-rms", "specific-dissipation")
-AGGREGATE_CHOICES = ("mean", "worst")
+AGGREGATE_CHOICES = ("mean", "worst", "pooled")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -44,7 +44,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "rms acceleration, m/s², minimised) or specific-dissipation (J per mesh "
                         "cycle per g of particles, maximised)")
     p.add_argument("--aggregate", default="mean", choices=AGGREGATE_CHOICES,
-                   help="over several operating points: the mean (default) or the worst case")
+                   help="over several operating points: the mean (default), the worst case, "
+                        "or pooled (damping-effect: 1 − Σ∫a_p²/Σ∫a_e² over the points, so a "
+                        "point whose carrier barely moves without particles does not dominate; "
+                        "carrier-rms: the rms over all windows; otherwise the mean)")
     p.add_argument("--max-added-mass-g", type=float, default=None, metavar="M",
                    help="particle mass budget over all holes, g: the filling rate is bounded so "
                         "that the bed weighs at most M (the bulk count's mass does not depend "

@@ -275,8 +275,7 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
         # Standard error of the objective at the best design: an ensemble evaluation (the
         # estimators without one differentiate the one-point dissipation only).
         xb = [best[1][n] for n in names]
-        ev = evaluate_design(problem.spec, *xb[:4],
-                             rolling_friction=xb[4] if len(xb) > 4 else None)
+        ev = evaluate_design(problem.spec, *xb[:4], **_rolling(xb[4] if len(xb) > 4 else None))
         total_cost += 1.0
         best_value, best_se = ev.dissipated_per_cycle_J, ev.stderr_per_cycle_J
         n_best = float(ev.n_particles)
@@ -320,10 +319,10 @@ def grid_row(point, *, spec, friction, multi, target_stderr, max_seeds,
         return _problem_row(row, problem, (d, f, e) + (() if friction is None else (friction,))
                             + (() if rolling_friction is None else (rolling_friction,)), t0)
     try:
-        ev = (evaluate_design(spec, d, f, e, friction, rolling_friction=rolling_friction)
+        ev = (evaluate_design(spec, d, f, e, friction, **_rolling(rolling_friction))
               if target_stderr is None
               else evaluate_to_target(spec, d, f, e, friction, target_stderr=target_stderr,
-                                      max_seeds=max_seeds, rolling_friction=rolling_friction))
+                                      max_seeds=max_seeds, **_rolling(rolling_friction)))
     except ValueError as err:  # the packing generator cannot place the particles
         row.update({"dissipated_per_cycle_J": None, "stderr_per_cycle_J": None,
                     "n_particles": None, "status": str(err)})
@@ -340,6 +339,11 @@ def grid_row(point, *, spec, friction, multi, target_stderr, max_seeds,
                                else problem.added_mass_g(d, row["n_particles"]))
     row["wall_s"] = time.perf_counter() - t0
     return row
+
+
+def _rolling(mu_r) -> dict:
+    """The rolling-friction keyword of an evaluation, only where the design has one."""
+    return {} if mu_r is None else {"rolling_friction": mu_r}
 
 
 def _problem_row(row: dict, problem: DesignProblem, x: tuple, t0: float) -> dict:

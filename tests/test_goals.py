@@ -167,6 +167,15 @@ def test_worst_case_picks_the_worst_point_for_either_sense():
     assert a == 2 and np.allclose(s, [[2.0, 2.2]])
     s, a = G.DesignProblem(SPEC, "dissipation", pts, "mean")._aggregate(per_point)
     assert a is None and np.allclose(s, [[3.5 / 3, 4.1 / 3]])
+    # pooled: Eq. 17 over all windows (Σ∫a_p² / Σ∫a_e²), and the rms over all windows
+    a2 = np.array([[[2.0, 4.0]], [[0.3, 0.1]], [[1.0, 1.0]]])  # (Q, P, S), (m/s²)²·s
+    a2e = [1.0, 0.01, 2.0]
+    pool = G.DesignProblem(SPEC, "damping-effect", pts, "pooled")
+    s, a = pool._aggregate(1.0 - a2 / np.asarray(a2e)[:, None, None], a2, a2e, 0.5)
+    assert a is None and np.allclose(s, [[1 - 3.3 / 3.01, 1 - 5.1 / 3.01]])
+    s, _ = G.DesignProblem(SPEC, "carrier-rms", pts, "pooled")._aggregate(
+        np.sqrt(a2 / 0.5), a2, a2e, 0.5)
+    assert np.allclose(s, [[np.sqrt(3.3 / 1.5), np.sqrt(5.1 / 1.5)]])
     # De (Eq. 17) from the carrier's ∫a² dt with and without particles
     de = G.DesignProblem(SPEC, "damping-effect")._values(None, np.array([0.8, 1.0]), 1.0, 1.0, 1.0)
     assert np.allclose(de, [0.2, 0.0])

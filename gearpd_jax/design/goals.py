@@ -28,7 +28,13 @@ settle, window, hole, model) plus
   (:func:`~gearpd_jax.design.objective.run_stencil`), bitwise the figures of earlier studies.
 
 * ``aggregate`` over the points — ``mean``: the per-seed mean over the points (the packings are
-  common to every point, so the standard error is over the seeds of that mean); ``worst``: the
+  common to every point, so the standard error is over the seeds of that mean); ``pooled``: the
+  objective over the points' windows taken together, per seed — for ``damping-effect``
+  ``1 − Σ_q ∫a_p² dt / Σ_q ∫a_e² dt`` (each point weighted by how much its carrier vibrates
+  without particles: a ratio De of a point whose empty carrier barely moves, e.g. 0.018 m/s² rms
+  at 800 rpm under the ``xiao2016`` preset against 0.9 and 1.6 m/s² at 400 and 1 200 rpm, does
+  not swamp the others as it does in the mean), for ``carrier-rms`` the rms over all windows, for
+  the dissipation objectives the mean; ``worst``: the
   point whose ensemble mean is worst at the stencil's centre design (lowest for a maximised
   objective, highest for a minimised one), and its per-seed values: the value of ``min`` (or
   ``max``) and a subgradient of it (the active point's gradient; where two points are within
@@ -80,7 +86,7 @@ OBJECTIVES = {o.name: o for o in (
     Objective("carrier-rms", -1, "m/s^2", True),
     Objective("specific-dissipation", +1, "J per mesh cycle per g", False),
 )}
-AGGREGATES = ("mean", "worst")
+AGGREGATES = ("mean", "worst", "pooled")
 
 
 class StencilValues(NamedTuple):
@@ -116,7 +122,7 @@ class DesignProblem:
             single operating point when ``points`` is empty).
         objective: one of :data:`OBJECTIVES`.
         points: operating points ``((rpm, load_class), …)``; empty: ``spec``'s one point.
-        aggregate: ``mean`` or ``worst`` (:data:`AGGREGATES`).
+        aggregate: ``mean``, ``worst`` or ``pooled`` (:data:`AGGREGATES`).
         max_added_mass_g: particle mass budget over all holes, g (``None``: none).
     """
 
@@ -267,14 +273,17 @@ class DesignProblem:
             break
         a2e = self._empty_a2(batch) if OBJECTIVES[self.objective].carrier else [None] * len(self.points)
         per_point = np.empty((len(self.points), len(designs), len(self.spec.seeds)))
+        a2_all = np.zeros_like(per_point)
         for p, (x, ev) in enumerate(zip(designs, evs)):
             mass = self.added_mass_g(x[0], ev.n_particles)
             for q in range(len(self.points)):
                 a2 = ev.carrier_a2_per_seed[q] if ev.carrier_a2_per_seed is not None else None
+                if a2 is not None:
+                    a2_all[q, p] = a2
                 per_cycle_J = ev.per_seed_J[q] * (batch.preps[q].mesh_period
                                                   / batch.preps[q].measured_time)
                 per_point[q, p] = self._values(per_cycle_J, a2, ev.measured_s, a2e[q], mass)
-        samples, active = self._aggregate(per_point)
+        samples, active = self._aggregate(per_point, a2_all, a2e, evs[0].measured_s)
         steady = tuple(None if evs[0].window is None else w.steady for w in evs[0].window or ())
         return StencilValues(per_point, samples, active, float(evs[0].settle_s),
                              tuple(ev.capped for ev in evs), tuple(ev.n_particles for ev in evs),
@@ -296,10 +305,15 @@ class DesignProblem:
                 int(prep.meas_blocks * steps), int(prep.settle_blocks * steps))))
         return out
 
-    def _aggregate(self, per_point):
+    def _aggregate(self, per_point, a2=None, a2e=None, window_s=None):
         if len(self.points) == 1:
             return per_point[0], None
-        if self.aggregate == "mean":
+        if self.aggregate == "pooled" and self.objective == "damping-effect":
+            # Eq. 17 over the points' windows together: 1 − Σ∫a_p² / Σ∫a_e²
+            return 1.0 - a2.sum(axis=0) / float(np.sum(a2e)), None
+        if self.aggregate == "pooled" and self.objective == "carrier-rms":
+            return np.sqrt(a2.mean(axis=0) / window_s), None
+        if self.aggregate in ("mean", "pooled"):
             return per_point.mean(axis=0), None
         centre = per_point[:, 0].mean(axis=1)  # (Q,) ensemble means of the centre design
         active = int(np.argmin(self.sense * centre))

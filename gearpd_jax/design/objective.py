@@ -686,7 +686,8 @@ def evaluate_to_target(spec: DesignSpec, diameter_mm, fill, restitution, frictio
         raise ValueError(f"max_seeds: expected an integer ≥ the {n} seeds of spec, got {max_seeds!r}")
     while True:
         ev = evaluate_design(spec, diameter_mm, fill, restitution, friction,
-                             rolling_friction=rolling_friction)
+                             **({} if rolling_friction is None
+                                else {"rolling_friction": rolling_friction}))
         mean, se = ev.dissipated_per_cycle_J, ev.stderr_per_cycle_J
         rel = se / abs(mean) if mean and math.isfinite(se) else math.inf
         if rel <= target_stderr or n >= max_seeds:
