@@ -388,7 +388,8 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
 
     ``fills`` / ``restitutions``: ``None`` keeps ``base["fill"]`` / ``base["restitution"]``
     fixed (then only the diameter is swept, the 1-D form). Always returns
-    ``optimum_diameter_mm``, ``optimum_fill``, ``optimum_dissipated_per_cycle_J``,
+    ``optimum_diameter_mm``, ``optimum_fill``, ``optimum_dissipated_per_cycle_J`` (the best
+    point whose count packs; ``best_capped``: the best capped point where it is better),
     ``cost_simulation_equivalents`` (the number of points, infeasible ones included),
     ``tied_with_optimum`` (the points within 2 combined s.e. of the best, :func:`tied_with`) and
     ``curve`` (rows with diameter_mm, fill, dissipated_per_cycle_J, stderr_per_cycle_J,
@@ -445,13 +446,21 @@ def bruteforce(spec: DesignSpec, base: dict, diameters_mm, fills=None, progress=
     if not feasible:
         raise ValueError("grid: no feasible case in the brute-force grid")
     sense = 1 if problem is None else problem.sense
-    top = max(feasible, key=lambda r: sense * r["value"])
+    # A capped point ran fewer spheres than its fill asks for (a different, looser design): as
+    # the search rejects such iterates, the grid's optimum is the best point that packs, and
+    # the best capped point, where it would have won, is reported beside it.
+    packs = [r for r in feasible if r.get("status") != "capped"] or feasible
+    top = max(packs, key=lambda r: sense * r["value"])
+    top_all = max(feasible, key=lambda r: sense * r["value"])
     n_points = 1 if problem is None else len(problem.points)
     cost = float(n_points * sum(1 for r in rows if r.get("evaluated", True)))
     out = {"optimum_diameter_mm": top["diameter_mm"], "optimum_fill": top["fill"],
            "optimum_value": top["value"], "cost_simulation_equivalents": cost, "curve": rows,
-           "tied_with_optimum": tied_with(top, feasible, sense=sense, key="value",
+           "tied_with_optimum": tied_with(top, packs, sense=sense, key="value",
                                           se_key="stderr")}
+    if top_all is not top:
+        out["best_capped"] = {k: top_all[k] for k in ("diameter_mm", "fill", "restitution", "value",
+                                                      "stderr", "n_particles") if k in top_all}
     if problem is None or problem.objective == "dissipation":
         out["optimum_dissipated_per_cycle_J"] = top["value"]
     if multi:

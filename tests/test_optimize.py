@@ -442,3 +442,19 @@ def test_search_rejects_capped_iterates_and_closes_in_on_the_cap(monkeypatch):
                                      steps=5, progress=False, starts=2)
     assert capped_start.log[0]["status"].startswith("stopped: the start asks for more spheres")
     assert capped_start.design["diameter"] <= 7.0  # the second start (mid-range) packs
+
+
+def test_bruteforce_optimum_is_the_best_point_that_packs(monkeypatch):
+    """As the search rejects capped iterates, the grid's optimum skips capped points; the best
+    capped point is reported beside it."""
+    def capped_eval(spec, d, f, e, mu=None, prep=None):
+        v = _f(d, f) * (10.0 if d >= 7 else 1.0)  # the capped 7 mm point would win
+        return Evaluation((d, f, e), v, 1e-7, v * 5, [v * 5], 10.0, 11, capped=d >= 7)
+
+    monkeypatch.setattr(search_mod, "evaluate_design", capped_eval)
+    bf = search_mod.bruteforce(DesignSpec(excitation="sine"), {"fill": F_STAR, "restitution": 0.7},
+                               [3, 4, 5, 7], progress=False)
+    assert bf["optimum_diameter_mm"] == 4.0
+    assert bf["best_capped"]["diameter_mm"] == 7.0 and bf["best_capped"]["value"] > bf["optimum_value"]
+    assert [r["status"] for r in bf["curve"]] == ["ok", "ok", "ok", "capped"]
+    assert all(t["diameter_mm"] != 7.0 for t in bf["tied_with_optimum"])
