@@ -141,19 +141,28 @@ for by, rows in (("rpm", speed_rows), ("load_class", load_rows)):
 # the mass budget"): De of Eq. 17 with the hole on the equivalent carrier, averaged over three
 # speeds evaluated as one compiled batch per design, the fill bounded by the mass the gear may
 # carry (12.5 g in the one hole: ψ ≤ 0.50 on the bulk count, whatever d), the search against a
-# grid with the same seeds. The recorded run is in
-# `benchmarks/results/robust_damping_effect_xiao2016_400-1200rpm_budget12.5g_2026-12-20/`
-# (`command.txt` has the command); `GEARPD_ROBUST_OUT` points this cell at your own run's `--out`.
+# grid with the same seeds. The recorded runs, with the mean and with the pooled De over the
+# speeds, are in `benchmarks/results/robust_damping_effect[_pooled]_xiao2016_400-1200rpm_budget12.5g_2026-12-20/`
+# (`command.txt` has each command); `GEARPD_ROBUST_OUT` points this cell at your own run's `--out`.
+# Read docs/design.md ("Demonstration") before the numbers: the mean of De is the 800 rpm point
+# alone (its empty carrier barely moves), and De depends on the settle through the carrier's
+# undamped free ringing from rest — these figures show the machinery, not a damper to build.
 
 # %%
-robust_dir = pathlib.Path(os.environ.get("GEARPD_ROBUST_OUT", ROOT / "benchmarks" / "results" /
-                                         "robust_damping_effect_xiao2016_400-1200rpm_budget12.5g_2026-12-20"))
-if (robust_dir / "result.json").exists():
-    import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402
 
+RUNS = [ROOT / "benchmarks" / "results" / f"robust_damping_effect{kind}_xiao2016_400-1200rpm_budget12.5g_2026-12-20"
+        for kind in ("", "_pooled")]
+if os.environ.get("GEARPD_ROBUST_OUT"):
+    RUNS = [pathlib.Path(os.environ["GEARPD_ROBUST_OUT"])]
+for robust_dir in RUNS:
+    if not (robust_dir / "result.json").exists():
+        print(f"no recorded robust run in {robust_dir}")
+        continue
     rob = json.loads((robust_dir / "result.json").read_text())
     rob_it = [json.loads(line) for line in (robust_dir / "iterates.jsonl").read_text().splitlines()
               if line.strip()]
+    agg = rob["aggregate"]
     grid = rob["bruteforce"]["grid"]
     fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
     for k, f in enumerate(sorted({r["fill"] for r in grid})):
@@ -166,22 +175,26 @@ if (robust_dir / "result.json").exists():
     ax.plot([r["design"]["diameter"] for r in ok], [r["objective"] for r in ok], "s--", color="C3",
             label="search iterates (ψ varies)")
     o = rob["optimum"]
-    ax.set(xlabel="particle diameter (mm)", ylabel="De, mean over 400/800/1200 rpm",
-           title=f"damping effect, load class 4, mass budget {o['max_added_mass_g']:g} g")
+    ax.set(xlabel="particle diameter (mm)", ylabel=f"De, {agg} over 400/800/1200 rpm",
+           title=f"damping effect ({agg}), load class 4, mass budget {o['max_added_mass_g']:g} g")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    fig.savefig(FIGURES / "05_robust_damping_effect.png", dpi=120)
-    print(f"search optimum d = {o['diameter_mm']:.2f} mm, ψ = {o['fill']:.3f}: De = {o['value']:.4f} "
-          f"± {o['stderr']:.4f}, {o['added_mass_g']:.2f} g ({o['status']}), cost "
+    fig.savefig(FIGURES / f"05_robust_damping_effect_{agg}.png", dpi=120)
+    print(f"[{agg}] search optimum d = {o['diameter_mm']:.2f} mm, ψ = {o['fill']:.3f}: De = "
+          f"{o['value']:.4f} ± {o['stderr']:.4f}, {o['added_mass_g']:.2f} g ({o['status']}), cost "
           f"{rob['cost_simulation_equivalents']:.0f} sim-equivalents, {rob['wall_s']['search']:.0f} s")
     for p in o["points"]:
         print(f"  {p['rpm']:g} rpm: De = {p['value']:.4f} ± {p['stderr']:.4f}")
     bfo = rob["bruteforce"]["optimum"]
-    print(f"grid optimum d = {bfo['diameter_mm']:g} mm, ψ = {bfo['fill']:g}: De = {bfo['value']:.4f} "
-          f"± {bfo['stderr']:.4f}, cost {rob['bruteforce']['cost_simulation_equivalents']:.0f} "
-          f"sim-equivalents, {rob['wall_s']['bruteforce']:.0f} s")
-    # the grid optimum is the best feasible grid value; every iterate respects the budget
-    assert bfo["value"] == max(r["value"] for r in grid if r["value"] is not None)
+    print(f"[{agg}] grid optimum d = {bfo['diameter_mm']:g} mm, ψ = {bfo['fill']:g}: De = "
+          f"{bfo['value']:.4f} ± {bfo['stderr']:.4f}, cost "
+          f"{rob['bruteforce']['cost_simulation_equivalents']:.0f} sim-equivalents, "
+          f"{rob['wall_s']['bruteforce']:.0f} s")
+    if "confirmation" in o:
+        c, cb = o["confirmation"], rob["bruteforce"]["confirmation"]
+        print(f"[{agg}] on fresh seeds {c['seeds'][0]}–{c['seeds'][1]}: search optimum "
+              f"{c['value']:.4f} ± {c['stderr']:.4f}, grid optimum {cb['value']:.4f} ± {cb['stderr']:.4f}")
+    # the grid optimum is its best point that packs; every iterate respects the budget
+    assert bfo["value"] == max(r["value"] for r in grid
+                               if r["value"] is not None and r["status"] != "capped")
     assert all(r["design"]["fill"] <= o["fill_upper_bound"] + 1e-12 for r in rob_it)
-else:
-    print(f"no recorded robust run in {robust_dir}")
