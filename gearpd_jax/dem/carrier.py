@@ -83,8 +83,8 @@ def empty_carrier_a2(p: CarrierParams, excitation, pitch_radius, dt, t0, n_steps
 
     zero = jnp.zeros((), jnp.result_type(dt))
     zddot0 = -base_accel(excitation.kinematics(t0), pitch_radius) + zero
-    carry = (t0 + zero, zero, zero, zddot0, zero)
-    carry, _ = jax.lax.scan(body, carry, None, length=settle_steps)
-    carry = carry[:4] + (zero,)
-    carry, _ = jax.lax.scan(body, carry, None, length=n_steps)
-    return carry[4]
+    settled, _ = jax.lax.scan(body, (t0 + zero, zero, zero, zddot0, zero), None,
+                              length=settle_steps)
+    t, z, zdot, zddot, _ = settled
+    measured, _ = jax.lax.scan(body, (t, z, zdot, zddot, zero), None, length=n_steps)
+    return measured[4]

@@ -55,7 +55,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -339,7 +339,7 @@ class DesignProblem:
     def constraint(self, design: dict, n_particles: float) -> dict:
         """The mass budget's status at ``design`` with ``n_particles`` spheres per hole."""
         mass = self.added_mass_g(design["diameter"], n_particles)
-        out = {"added_mass_g": mass, "max_added_mass_g": self.max_added_mass_g}
+        out: dict[str, Any] = {"added_mass_g": mass, "max_added_mass_g": self.max_added_mass_g}
         if self.max_added_mass_g is None:
             out["status"] = "unconstrained"
         else:

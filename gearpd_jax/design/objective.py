@@ -109,7 +109,7 @@ def validate_design(diameter_mm, fill, restitution, friction=None, rolling_frict
 def design_tuple(diameter_mm, fill, restitution, friction=None, rolling_friction=None) -> tuple:
     """The design point ``x = (d_mm, ψ, e[, μ[, μ_r]])`` (:data:`INDEX`)."""
     validate_design(diameter_mm, fill, restitution, friction, rolling_friction)
-    x = (diameter_mm, fill, restitution)
+    x: tuple = (diameter_mm, fill, restitution)
     if friction is not None:
         x += (friction,)
     if rolling_friction is not None:
