@@ -264,7 +264,7 @@ def run(args) -> dict:
     if target is not None and max_seeds < args.seeds:
         raise ValueError(f"--max-seeds: expected at least --seeds ({args.seeds}), got {max_seeds}")
     confirm = getattr(args, "confirm_seeds", 0) or 0
-    if confirm < 0 or (confirm == 1):
+    if confirm < 0 or confirm == 1:
         raise ValueError(f"--confirm-seeds: expected 0 or at least 2 fresh packings (a standard "
                          f"error needs two), got {confirm}")
     if target is not None and not problem.plain:

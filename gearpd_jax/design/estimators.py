@@ -64,6 +64,7 @@ from gearpd_jax.design.objective import (
     per_cycle,
     prepare,
     settle_member,
+    stderr_of_mean,
 )
 from gearpd_jax.rollout import resolve_backend
 
@@ -212,9 +213,6 @@ def _side(x, h, name, bounds=None):
                      f"on both sides of {x}")
 
 
-def _se_mean(a):
-    a = np.asarray(a, float)
-    return float(a.std(ddof=1) / math.sqrt(len(a))) if len(a) > 1 else float("nan")
 
 
 def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL, problem=None):
@@ -245,7 +243,7 @@ def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL, problem=None):
         minus = tot[im] if im is not None else tot[0]
         diff = (plus - minus) / (h if kind != "central" else 2 * h)
         g.append(diff.mean())
-        se.append(_se_mean(diff))
+        se.append(stderr_of_mean(diff))
         per_seed.append(diff)
     summary = problem.summarise(sv, 0)
     return GradientEstimate(summary["value"], np.asarray(g), np.asarray(se),

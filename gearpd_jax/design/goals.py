@@ -67,6 +67,7 @@ from gearpd_jax.design.objective import (
     per_cycle,
     rerun_cadence,
     run_stencil,
+    stderr_of_mean,
     window_stationarity,
 )
 
@@ -106,11 +107,6 @@ class StencilValues(NamedTuple):
     capped: tuple
     n_particles: tuple
     steady: tuple
-
-
-def _se(a) -> float:
-    a = np.asarray(a, float)
-    return float(a.std(ddof=1) / math.sqrt(len(a))) if len(a) > 1 else float("nan")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -327,13 +323,13 @@ class DesignProblem:
         for q, (rpm, lc) in enumerate(self.points):
             v = sv.per_point[q, k]
             pts.append({"rpm": rpm, "load_class": lc, "value": float(v.mean()),
-                        "stderr": _se(v), "steady": sv.steady[q] if q < len(sv.steady) else None})
+                        "stderr": stderr_of_mean(v), "steady": sv.steady[q] if q < len(sv.steady) else None})
         if self.aggregate == "worst" and len(self.points) > 1:
             means = sv.per_point[:, k].mean(axis=1)
             q = int(np.argmin(self.sense * means))
-            value, se = float(means[q]), _se(sv.per_point[q, k])
+            value, se = float(means[q]), stderr_of_mean(sv.per_point[q, k])
         else:
-            value, se = float(agg.mean()), _se(agg)
+            value, se = float(agg.mean()), stderr_of_mean(agg)
         return {"value": value, "stderr": se, "points": pts}
 
     def constraint(self, design: dict, n_particles: float) -> dict:

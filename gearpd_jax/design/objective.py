@@ -117,6 +117,12 @@ def design_tuple(diameter_mm, fill, restitution, friction=None, rolling_friction
     return x
 
 
+def stderr_of_mean(a) -> float:
+    """Standard error of the mean of the samples ``a`` (NaN for fewer than two)."""
+    a = np.asarray(a, float)
+    return float(a.std(ddof=1) / math.sqrt(len(a))) if len(a) > 1 else float("nan")
+
+
 def continuous_count(diameter_m, fill, hole_radius, hole_depth, bed_fraction=0.6):
     """n(d, ψ) = ψ φ_bed π R² L / (π d³ / 6) (differentiable, not rounded)."""
     return fill * bed_fraction * hole_radius**2 * hole_depth * 6.0 / diameter_m**3
@@ -666,7 +672,7 @@ def evaluate_design(spec: DesignSpec, diameter_mm, fill, restitution, friction=N
     tot = np.asarray(tot)
     n_eff, n_req, capped = counts(prep, diameter_mm, fill)
     mean = float(tot.mean())
-    se = float(tot.std(ddof=1) / math.sqrt(len(tot))) if len(tot) > 1 else float("nan")
+    se = stderr_of_mean(tot)
     return Evaluation(x, float(per_cycle(prep, mean)), float(per_cycle(prep, se)), mean,
                       tot.tolist(), n_eff, prep.model.n, capped, n_req, prep.settle_s, st.steady,
                       st.to_dict())
