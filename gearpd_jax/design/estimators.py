@@ -213,8 +213,6 @@ def _side(x, h, name, bounds=None):
                      f"on both sides of {x}")
 
 
-
-
 def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL, problem=None):
     problem = problem if problem is not None else DesignProblem(spec)
     bounds = problem.bounds()
