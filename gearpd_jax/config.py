@@ -25,6 +25,7 @@ TABLE4_RANGE_MM = (1.0, 9.0)
 # Coulomb cap of the tangential spring (gearpd_jax.dem.contact.COULOMB_FORMS; kept here jax-free)
 TANGENTIAL = ("trial", "liggghts")
 GEAR_PRESETS = ("physical", "xiao2016")
+CARRIER_STARTS = ("periodic", "rest")
 PRECISIONS = (64, 32)
 LOAD_CLASSES = tuple(sorted(_paper.LOAD_CLASSES))  # Table 3's classes
 
@@ -79,6 +80,10 @@ class SimulationConfig:
         carrier: put the hole on the equivalent carrier (Eq. 2) and report De (Eq. 17).
         carrier_mass, carrier_stiffness, carrier_damping: Me (kg), Ke (N/m), Ce (N·s/m);
             None: the paper's values at this speed.
+        carrier_start: ``periodic`` (default: the carrier starts on its periodic response to
+            the imposed motion, :func:`gearpd_jax.dem.carrier.periodic_start`, so its lightly
+            damped natural mode, with a decay time of 20–90 s, carries no start-up ringing
+            into the window) or ``rest`` (z = ż = 0 at t = 0, as a run from standstill).
         overlap_smoothing (m), friction_smoothing (-): smoothing scales of the contact switch
             and of the Coulomb (and rolling-torque) limit; 0 gives the sharp law.
         tangential: the Coulomb cap of the tangential spring–dashpot (the contact law's
@@ -123,6 +128,7 @@ class SimulationConfig:
     carrier_mass: float | None = None
     carrier_stiffness: float | None = None
     carrier_damping: float | None = None
+    carrier_start: str = "periodic"
     overlap_smoothing: float = 0.0
     friction_smoothing: float = 1e-3
     tangential: str = "trial"
@@ -324,6 +330,9 @@ def validate(c: SimulationConfig) -> None:
             _num(name, v, 0, lo_open=True)
     if c.carrier_damping is not None:
         _num("carrier_damping", c.carrier_damping, 0)
+    if c.carrier_start not in CARRIER_STARTS:
+        raise ValueError(f"carrier_start: unknown start {c.carrier_start!r}; expected one of "
+                         f"{CARRIER_STARTS}")
     _num("overlap_smoothing", c.overlap_smoothing, 0)
     _num("friction_smoothing", c.friction_smoothing, 0)
     if c.tangential not in TANGENTIAL:

@@ -27,7 +27,7 @@ import numpy as np
 
 from gearpd_jax.config import SimulationConfig
 from gearpd_jax.dem import pairs as _pairs
-from gearpd_jax.dem.carrier import CarrierParams
+from gearpd_jax.dem.carrier import CarrierParams, periodic_start
 from gearpd_jax.dem.cavity import Cavity
 from gearpd_jax.dem.contact import CONTACT_LAWS
 from gearpd_jax.dem.excitation import AbstractExcitation, ConstantSpeed, SineShaker
@@ -192,6 +192,34 @@ def carrier_params(cfg: SimulationConfig) -> CarrierParams | None:
     )
 
 
+def forcing_period(cfg: SimulationConfig) -> float | None:
+    """Period of the motion ``cfg``'s excitation imposes on the hole, s: the gear's mesh
+    period, the shaker's period; None for a constant speed (no forcing)."""
+    if cfg.excitation == "gear" and cfg.rpm > 0:
+        from gearpd_jax.gear.torsional import preset  # noqa: PLC0415
+
+        return 60.0 / (cfg.rpm * preset(cfg.gear_preset).gear.n_teeth_driving)
+    if cfg.excitation == "sine" and cfg.sine_freq > 0:
+        return 1.0 / cfg.sine_freq
+    return None
+
+
+def start_carrier(model: Model, cfg: SimulationConfig) -> Model:
+    """``model`` with its carrier's start (z0, ż0) set by ``cfg.carrier_start``: on the
+    periodic response to ``model``'s excitation, or at rest."""
+    if model.carrier is None:
+        return model
+    period = forcing_period(cfg)
+    zero = jnp.zeros_like(model.carrier.mass)
+    if cfg.carrier_start == "rest" or period is None:
+        z0, zdot0 = zero, zero
+    else:
+        z0, zdot0 = _PERIODIC_START(model.carrier, model.excitation, model.cavity.pitch_radius,
+                                    period)
+    return eqx.tree_at(lambda mm: (mm.carrier.z0, mm.carrier.zdot0), model,
+                       (jnp.asarray(z0, zero.dtype), jnp.asarray(zdot0, zero.dtype)))
+
+
 def dtype_of(cfg: SimulationConfig):
     """The floating type of ``cfg.precision``; float64 needs JAX's float64 mode (the library
     does not switch it on behind the caller's back)."""
@@ -280,6 +308,7 @@ def build(cfg: SimulationConfig, n_particles: int | None = None, stage=None):
         r_max=r,
         box=box,
     )
+    model = start_carrier(model, cfg)
     info = dict(dt_default=dt_default, dt_safe=dt_safe, contact_time=tc, v_char=v_char,
                 n_requested=n_asked, fill_capped=n < n_asked)
     return model, pos, info
@@ -352,6 +381,7 @@ class SimulationResult:
 _COMPILED: dict = {}
 _COMPILED_MAX = 16
 _INITIAL_STATE = eqx.filter_jit(initial_state)  # one compilation per (N, pair capacity)
+_PERIODIC_START = eqx.filter_jit(periodic_start)
 
 
 def _leaf_avals(tree) -> tuple:
@@ -632,6 +662,15 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
         + records["dissip_rolling"], t_meas0, cycle), period=rev)
     capped = bool(auto and not (settle_check is not None and settle_check.steady))
     summary.update(_steady_fields(cfg, t_meas0, cycle, auto, capped, settle_check, window))
+    if "carrier" in summary:
+        # De (Eq. 17) counts only when the carrier's ∫a² per cycle is as steady as the dissipation
+        cw = stationarity(per_cycle_series(records["t"], records["carrier_a2"], t_meas0, cycle),
+                          period=rev, unit="(m/s²)²·s")
+        summary["carrier"].update(steady=cw.steady, stationarity=cw.to_dict())
+        if cw.steady is False:
+            log(f"the carrier's vibration is not stationary over the window ({cw.reason}): De "
+                "holds part of its transient; its natural mode decays in 2 Me/Ce = "
+                f"{summary['carrier']['decay_time_s']:.3g} s")
     if capped:
         log(f"the automatic settle reached its cap settle_max = {cfg.settle_max:g} s without a "
             f"stationary window ({settle_check.reason if settle_check else 'too few cycles'}); "
@@ -757,6 +796,10 @@ def _summary(cfg, runner, state, e0, t_meas0, steps, info, wall, all_steps):
             "mass_kg": float(model.carrier.mass),
             "stiffness_N_per_m": float(model.carrier.stiffness),
             "damping_N_s_per_m": float(model.carrier.damping),
+            # the time the natural mode's amplitude takes to fall by e, 2 Me/Ce, s
+            "decay_time_s": (2 * float(model.carrier.mass) / float(model.carrier.damping)
+                             if float(model.carrier.damping) > 0 else None),
+            "start": cfg.carrier_start,
             "accel_rms_m_s2": math.sqrt(float(led.carrier_a2) / duration),
         }
         from gearpd_jax.dem.carrier import empty_carrier_a2  # noqa: PLC0415

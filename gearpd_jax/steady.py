@@ -96,8 +96,10 @@ def _mean_se(x: np.ndarray) -> tuple[float, float]:
     return m, se
 
 
-def stationarity(x, z: float = Z, rtol: float = RTOL, period: float | None = None) -> Stationarity:
-    """Test a per-cycle series ``x`` (1-D, J per cycle) for stationarity (module docstring).
+def stationarity(x, z: float = Z, rtol: float = RTOL, period: float | None = None,
+                 unit: str = "J") -> Stationarity:
+    """Test a per-cycle series ``x`` (1-D, ``unit`` per cycle: J for a dissipation) for
+    stationarity (module docstring).
 
     ``period``: the length in cycles of a known periodic swing (gravity's revolution, see
     :func:`revolution_cycles`). When the window holds at least one period, the swing's first
@@ -145,10 +147,10 @@ def stationarity(x, z: float = Z, rtol: float = RTOL, period: float | None = Non
     if halves_ok and trend_ok:
         reason = "halves agree, no trend"
     elif not halves_ok:
-        reason = (f"halves differ: {first[0]:.3g} vs {second[0]:.3g} J per cycle "
+        reason = (f"halves differ: {first[0]:.3g} vs {second[0]:.3g} {unit} per cycle "
                   f"(more than {z:g}·√2 s.e. of the second half and {100 * rtol:g} %)")
     else:
-        reason = (f"trend: {b:.3g} J per cycle per cycle (more than {z:g} s.e. and "
+        reason = (f"trend: {b:.3g} {unit} per cycle per cycle (more than {z:g} s.e. and "
                   f"{100 * rtol:g} % across the window)")
     return Stationarity(bool(halves_ok and trend_ok), n, mean, se, (first, second), b, b_se,
                         reason)

@@ -20,6 +20,7 @@ _CSV_COLUMNS = [
     ("dissip_tangential", "dissipated_tangential_J"), ("dissip_rolling", "dissipated_rolling_J"),
     ("work_body", "work_input_J"), ("kinetic", "kinetic_J"), ("rotational", "rotational_J"),
     ("elastic", "elastic_J"), ("carrier_accel", "hole_accel_y_m_s2"),
+    ("carrier_a2", "hole_accel_y_squared_integral_m2_s3"),
     ("collisions_pp", "collisions_particle_particle"), ("collisions_pw", "collisions_particle_wall"),
 ]
 

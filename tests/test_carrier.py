@@ -71,3 +71,75 @@ def test_gear_table_covers_the_whole_chunked_run():
         r.model.carrier, exc, 0.03, r.model.dt, jnp.asarray(0.0), steps, settle_steps)
     rms = math.sqrt(float(a2) / r.summary["duration_s"])
     assert r.summary["carrier"]["accel_rms_empty_m_s2"] == pytest.approx(rms, rel=1e-4)
+
+
+def _light_carrier():
+    m, k = 2.5, 8000.0  # f_n = 9.0 Hz, ζ = 1e-3 as in the paper's fits: a 18 s decay time
+    return m, k, 2e-3 * math.sqrt(k * m)
+
+
+def test_periodic_start_is_the_closed_form_steady_response():
+    # z'' + (c/m) z' + (k/m) z = -A sin(Ωt): steady z = Im(Z e^{iΩt}), Z = -A / (k/m - Ω² + iΩc/m)
+    m, k, c = _light_carrier()
+    amp, f = 5.0, 30.0
+    w = 2 * math.pi * f
+    z_amp = -amp / complex(k / m - w**2, w * c / m)
+    z0, zdot0 = jax.jit(gp.dem.carrier.periodic_start)(
+        gp.CarrierParams(m, k, c), gp.SineShaker(0.0, amp, f), 0.03, 1.0 / f)
+    assert float(z0) == pytest.approx(z_amp.imag, rel=1e-7)
+    assert float(zdot0) == pytest.approx(w * z_amp.real, rel=1e-7)
+
+
+def test_periodic_start_removes_the_start_up_ringing():
+    """From rest, a carrier with ζ = 1e-3 rings at f_n for tens of seconds: its rms over a window
+    depends on when the window starts and is not the steady response. From the periodic start
+    every window reads the steady (closed-form transmissibility) value."""
+    m, k, c = _light_carrier()
+    amp, f = 5.0, 30.0
+    exc = gp.SineShaker(0.0, amp, f)
+    dt, n = 1e-5, 20000  # 0.2 s = 6 periods measured
+    run = jax.jit(empty_carrier_a2, static_argnums=(5, 6))
+    rest = gp.CarrierParams(m, k, c)
+    z0, zdot0 = gp.dem.carrier.periodic_start(rest, exc, 0.03, 1.0 / f)
+    periodic = gp.CarrierParams(m, k, c, z0, zdot0)
+    r = f / (math.sqrt(k / m) / (2 * math.pi))
+    zeta = c / (2 * math.sqrt(k * m))
+    steady = amp * math.sqrt(1 + (2 * zeta * r) ** 2) / math.sqrt((1 - r**2) ** 2 + (2 * zeta * r) ** 2)
+
+    def rms(p, settle):
+        return math.sqrt(float(run(p, exc, 0.03, jnp.asarray(dt), jnp.asarray(0.0), n, settle)) / (n * dt))
+
+    for settle in (0, 7000, 30000):
+        assert rms(periodic, settle) == pytest.approx(steady / math.sqrt(2), rel=1e-4)
+    # from rest the windows disagree with each other and with the steady value
+    from_rest = [rms(rest, s) for s in (0, 7000, 30000)]
+    # (the free ringing of ~1 m/s² outweighs the 0.35 m/s² steady response)
+    assert max(from_rest) / min(from_rest) > 1.03
+    assert all(v > 2 * steady / math.sqrt(2) for v in from_rest)
+
+
+def test_build_starts_the_carrier_on_its_periodic_response_to_the_gear():
+    from gearpd_jax import simulation as S
+
+    cfg = gp.SimulationConfig(diameter_mm=5.0, fill=0.3, hole_depth_mm=10.0, excitation="gear",
+                              gear_preset="xiao2016", load_class=4, rpm=400.0, settle=1e-3,
+                              duration=0.03, carrier=True)
+    model = S.build(cfg, n_particles=1)[0]  # its gear table covers 0.03 s and more
+    z0, zdot0 = gp.dem.carrier.periodic_start(model.carrier, model.excitation, 0.03,
+                                              60.0 / (400.0 * 24))
+    assert float(model.carrier.z0) == pytest.approx(float(z0), rel=1e-12)
+    assert float(model.carrier.zdot0) == pytest.approx(float(zdot0), rel=1e-12)
+    assert float(model.carrier.zdot0) != 0.0
+    # the empty carrier is periodic from t = 0: two windows a mesh period apart agree
+    period_steps = 60.0 / (400.0 * 24) / float(model.dt)
+    n = int(round(2 * period_steps))
+    run = jax.jit(empty_carrier_a2, static_argnums=(5, 6))
+    a = float(run(model.carrier, model.excitation, 0.03, model.dt, jnp.asarray(0.0), n, 0))
+    b = float(run(model.carrier, model.excitation, 0.03, model.dt, jnp.asarray(0.0), n, n))
+    assert b == pytest.approx(a, rel=1e-3)
+    # from rest the same two windows hold the start-up ringing (here 4 500× the steady ∫a²)
+    rest = S.build(cfg.replace(carrier_start="rest"), n_particles=1)[0]
+    assert float(rest.carrier.z0) == 0.0 and float(rest.carrier.zdot0) == 0.0
+    a = float(run(rest.carrier, rest.excitation, 0.03, rest.dt, jnp.asarray(0.0), n, 0))
+    b = float(run(rest.carrier, rest.excitation, 0.03, rest.dt, jnp.asarray(0.0), n, n))
+    assert b > 2 * a

@@ -84,6 +84,7 @@ def test_particle_count_and_packing():
     (dict(fill=0.0), "fill"), (dict(fill=1.2), "fill"), (dict(restitution=1.5), "restitution"),
     (dict(load_class=9), "load_class"), (dict(frame="lab"), "frame"),
     (dict(excitation="quake"), "excitation"), (dict(precision=16), "precision"),
+    (dict(carrier_start="still"), "carrier_start"),
 ])
 def test_bad_config_names_the_argument(kw, name):
     with pytest.raises(ValueError, match=f"^{name}:"):

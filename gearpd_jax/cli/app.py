@@ -124,7 +124,9 @@ def _print_summary(s: dict, file=None):
         c = s["carrier"]
         lines.append(f"  carrier     rms acceleration {c['accel_rms_m_s2']:.4g} m/s²"
                      + (f" (without particles {c['accel_rms_empty_m_s2']:.4g}; De = {c['De']:.3f})"
-                        if c.get("De") is not None else ""))
+                        if c.get("De") is not None else "")
+                     + {True: ", stationary", False: ", NOT stationary (settle longer)",
+                        None: ""}[c.get("steady")])
     pps = s["particle_steps_per_s"]
     parts = ", ".join(f"{k} {v:.1f}" for k, v in s.get("wall_parts_s", {}).items())
     lines.append(f"  wall time {s['wall_time_s']:.1f} s ({parts} s)"

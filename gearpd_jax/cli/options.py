@@ -36,6 +36,8 @@ SIM_OPTIONS = [
     ("--settle-window", "settle_window", int,
      "cycles of the excitation the automatic settle tests for stationarity, ≥ 4 (default 24: "
      "one gear revolution under the mesh excitation)"),
+    ("--carrier-start", "carrier_start", str, "with --carrier: periodic (the carrier starts on "
+     "its periodic response to the gear's motion, no start-up ringing) or rest (default periodic)"),
     ("--youngs-modulus", "youngs_modulus", float, "particle Young's modulus, Pa (default 206e9)"),
     ("--material", "material", str, "particle material: steel, tungsten-alloy or lead (sets "
      "density, Young's modulus and Poisson ratio; gearpd_jax.config.MATERIALS) (default steel)"),

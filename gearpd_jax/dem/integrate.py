@@ -230,6 +230,7 @@ class Record(eqx.Module):
     rotational: Array
     elastic: Array
     carrier_accel: Array
+    carrier_a2: Array
     collisions_pp: Array
     collisions_pw: Array
 
@@ -256,8 +257,8 @@ def record(model: Model, s: State) -> Record:
     kin, rot = energies(model, s, shadow=False)
     a_c = s.carrier.zddot + base_accel(model.excitation.kinematics(s.t), model.cavity.pitch_radius)
     return Record(s.t, led.dissip_normal, led.dissip_tangential, led.dissip_rolling,
-                  led.work_body, kin, rot, s.u_n + s.u_t, a_c, led.collisions_pp,
-                  led.collisions_pw)
+                  led.work_body, kin, rot, s.u_n + s.u_t, a_c, led.carrier_a2,
+                  led.collisions_pp, led.collisions_pw)
 
 
 def run_blocks(model: Model, s: State, n_blocks: int, checkpoint: bool = True,
@@ -275,7 +276,8 @@ def run_blocks(model: Model, s: State, n_blocks: int, checkpoint: bool = True,
 
 def initial_state(model: Model, pos, pairs: _pairs.PairState, vel=None, t0=0.0,
                   backend: Backend = JAX) -> State:
-    """State at rest (or with ``vel``) at positions ``pos`` (N, 3), forces evaluated."""
+    """Particles at rest (or with ``vel``) at positions ``pos`` (N, 3), the carrier at its
+    params' (``z0``, ``zdot0``), forces evaluated."""
     n = model.n
     dtype = model.radius.dtype
     pos = jnp.asarray(pos, dtype)
@@ -284,6 +286,9 @@ def initial_state(model: Model, pos, pairs: _pairs.PairState, vel=None, t0=0.0,
     wall_xi = jnp.zeros((n, N_WALLS, 3), dtype)
     wall_touching = jnp.zeros((n, N_WALLS), bool)
     carrier = CarrierState.zeros(dtype)
+    if model.carrier is not None:
+        carrier = CarrierState(jnp.asarray(model.carrier.z0, dtype),
+                               jnp.asarray(model.carrier.zdot0, dtype), carrier.zddot)
     t = jnp.asarray(t0, dtype)
     ev = evaluate(model, pos, vel, angvel, t, pairs, wall_xi, wall_touching, carrier.z, carrier.zdot,
                   backend)

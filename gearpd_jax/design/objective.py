@@ -60,6 +60,7 @@ from gearpd_jax.simulation import (
     build,
     make_excitation,
     simulate,
+    start_carrier,
 )
 from gearpd_jax.steady import cycle_time, per_cycle_series, revolution_cycles, stationarity
 
@@ -371,8 +372,8 @@ def _template_model(cfg: SimulationConfig, n_slots: int, table_dt: float | None)
         # cadence build() picks, so no step sees the table's held end values.
         t_end = float(cfg.settle) + cfg.duration + 2 * MAX_REBUILD_EVERY * float(model.dt)
         exc = make_excitation(cfg, t_end, table_dt=float(table_dt))  # type: ignore[arg-type]
-        model = eqx.tree_at(lambda mm: mm.excitation, model,
-                            jax.tree.map(lambda a: jnp.asarray(a, dtype), exc))
+        model = start_carrier(eqx.tree_at(lambda mm: mm.excitation, model,
+                                          jax.tree.map(lambda a: jnp.asarray(a, dtype), exc)), cfg)
     return model
 
 
