@@ -281,3 +281,36 @@ def test_rolling_friction_is_a_design_variable_equal_to_simulate():
         D.validate_design(4.0, 0.5, 0.7, None, 0.01)
     with pytest.raises(ValueError, match="^rolling_friction: 0.2 is outside"):
         D.validate_design(4.0, 0.5, 0.7, 0.3, 0.2)
+
+
+def test_batch_carrier_window_equals_the_simulate_records():
+    """The speed batch's per-point stationarity test of the carrier's ∫a² dt (the one a carrier
+    objective's ``steady`` depends on) is the test of the same cumulative series that
+    ``simulate`` records, started from the design path's packings."""
+    # a shaker at 5 kHz: ten cycles in the 2 ms window, enough to test
+    spec = D.DesignSpec(rpm=600.0, excitation="sine", seeds=(0, 1), settle=1.5e-3,
+                        duration=2e-3, config=dict(CFG, sine_freq=5000.0))
+    x = (4.0, FILL_K, 0.7)
+    settings = B.speed_settings(spec, POINTS, x)
+    batch = B.prepare_speeds(spec, POINTS, [x], settings=settings)
+    ev = B.evaluate_speeds(spec, POINTS, *x, batch=batch, devices=1)
+    assert ev.carrier_window is not None and len(ev.carrier_window) == len(POINTS)
+    for q, (p, (rpm, lc)) in enumerate(zip(batch.preps, POINTS)):
+        cum = []
+        for s in range(len(spec.seeds)):
+            cfg = spec.base_config(*x).replace(rpm=rpm, load_class=lc, seed=s,
+                                               settle=float(p.settle_s),
+                                               duration=float(p.measured_time),
+                                               dt=float(p.model.dt))
+            pos = np.asarray(p.pos[s][:K])
+            r = gp.simulate(cfg, progress=False, log=lambda m: None,
+                            rebuild_every=p.model.rebuild_every,
+                            start={"pos": pos, "vel": np.zeros_like(pos),
+                                   "angvel": np.zeros_like(pos)})
+            cum.append(r.records["carrier_a2"])
+            assert r.records["carrier_a2"][-1] == pytest.approx(ev.carrier_a2_per_seed[q, s],
+                                                                rel=1e-6)
+        mine = D.window_stationarity(p, np.stack(cum), unit="(m/s²)²·s")
+        got = ev.carrier_window[q]
+        assert got.n == mine.n >= 8 and got.steady == mine.steady
+        assert got.mean == pytest.approx(mine.mean, rel=1e-6)

@@ -191,7 +191,7 @@ def _member(prep: Prepared, x, model, pos, angle, mode, idx, checkpoint):
     if mode is None:
         res = member_dissipation(p, x, pos, angle, checkpoint)
         return (res.dissipated, res.bad, jnp.zeros((0,), res.dissipated.dtype), res.per_block,
-                jnp.asarray(res.carrier_a2, res.dissipated.dtype))
+                jnp.asarray(res.carrier_per_block, res.dissipated.dtype))
     ii = jnp.asarray(idx)
 
     def f(xv):
@@ -206,7 +206,7 @@ def _member(prep: Prepared, x, model, pos, angle, mode, idx, checkpoint):
         g, (val, bad) = jax.jacfwd(f, has_aux=True)(x[ii])
     else:
         g, (val, bad) = jax.grad(f, has_aux=True)(x[ii])
-    return val, bad, g, jnp.zeros((0,), val.dtype), jnp.zeros((), val.dtype)
+    return val, bad, g, jnp.zeros((0,), val.dtype), jnp.zeros((0,), val.dtype)
 
 
 def _run(prep, x, shared, varying, pos, angles, *, mask, mesh, chunk, mode, idx, checkpoint):
@@ -280,7 +280,9 @@ class SpeedEvaluation:
     ``window``: each speed's stationarity test of the window (the seeds' mean per-cycle series,
     :func:`gearpd_jax.design.objective.window_stationarity`); ``carrier_a2_per_seed`` (R, S):
     the carrier's ∫ a_hole² dt over the window, (m/s²)²·s, averaged over the holes (zeros
-    without the carrier); ``measured_s``: the window the blocks stand for, s."""
+    without the carrier); ``measured_s``: the window the blocks stand for, s;
+    ``carrier_window``: with the carrier and without a gradient, each speed's stationarity test
+    of the carrier's ∫ a_hole² dt per cycle (Eq. 17 counts only when it is steady too)."""
 
     rpms: np.ndarray
     design: tuple
@@ -305,6 +307,7 @@ class SpeedEvaluation:
     window: list | None = None
     carrier_a2_per_seed: np.ndarray | None = None
     measured_s: float = math.nan
+    carrier_window: list | None = None
 
     def evaluation(self, k: int) -> Evaluation:
         """The :class:`Evaluation` of speed ``k`` (as :func:`evaluate_design` returns it)."""
@@ -390,7 +393,8 @@ def evaluate_speeds(spec: DesignSpec, rpms, diameter_mm, fill, restitution, fric
     ck = bool(checkpoint) and grad == "reverse"
     out = _RUN(run_prep, jnp.asarray(x, float), shared, varying, pos, angles, mask=mask,
                        mesh=mesh, chunk=ch, mode=grad, idx=idx, checkpoint=ck)
-    val, bad, g, win, a2 = (np.asarray(a)[:b] for a in jax.block_until_ready(out))
+    val, bad, g, win, a2_win = (np.asarray(a)[:b] for a in jax.block_until_ready(out))
+    a2 = a2_win[:, -1] if a2_win.shape[-1] else np.zeros(b)
     check_bad(bad, "speed batch")
     wall = time.perf_counter() - t0
     per_seed = val.reshape(r_n, s_n, h_n).sum(axis=2)
@@ -402,13 +406,17 @@ def evaluate_speeds(spec: DesignSpec, rpms, diameter_mm, fill, restitution, fric
         gp = gs.mean(axis=1) * scale[:, None]
         gse = _se(gs, 1) * scale[:, None]
     n_eff, n_req, capped = counts(prep, x[0], x[1])
-    steady = None
+    steady = carrier_steady = None
     if grad is None:  # the window's stationarity per speed (the seeds' mean series)
         win = win.reshape(r_n, s_n, h_n, -1).sum(axis=2)
         steady = [window_stationarity(p, w) for p, w in zip(batch.preps, win)]
+        if prep.model.carrier is not None:
+            cw = a2_win.reshape(r_n, s_n, h_n, -1).mean(axis=2)
+            carrier_steady = [window_stationarity(p, w, unit="(m/s²)²·s")
+                              for p, w in zip(batch.preps, cw)]
     rpms_out = np.asarray([point_of(r)[0] for r in batch.rpms])
     return SpeedEvaluation(rpms_out, x, mean * scale, _se(per_seed, 1) * scale, mean,
                            per_seed, gp, gse, vary, n_eff, n_req, capped, prep.model.n,
                            float(prep.model.dt), prep.model.rebuild_every, wall, b, n_dev, ch,
                            prep.settle_s, steady, a2.reshape(r_n, s_n, h_n).mean(axis=2),
-                           float(prep.measured_time))
+                           float(prep.measured_time), carrier_steady)

@@ -90,6 +90,13 @@ OBJECTIVES = {o.name: o for o in (
 AGGREGATES = ("mean", "worst", "pooled")
 
 
+def _both(a: bool | None, b: bool | None) -> bool | None:
+    """Two stationarity verdicts together: False if either failed, None if either is untested."""
+    if a is False or b is False:
+        return False
+    return None if a is None or b is None else True
+
+
 class StencilValues(NamedTuple):
     """Per-seed objective values of a stencil of designs.
 
@@ -98,7 +105,8 @@ class StencilValues(NamedTuple):
     the active point's values); ``active`` the index of the worst point at the centre (``None``
     for the mean); ``settle_s`` the settle the stencil ran, s; ``capped`` per design;
     ``n_particles`` per design (after the cap); ``steady`` the centre's window stationarity per
-    point (True/False/None)."""
+    point (True/False/None; for a carrier objective the dissipation's and the carrier's
+    ∫a² dt's together)."""
 
     per_point: np.ndarray
     samples: np.ndarray
@@ -281,6 +289,9 @@ class DesignProblem:
                 per_point[q, p] = self._values(per_cycle_J, a2, ev.measured_s, a2e[q], mass)
         samples, active = self._aggregate(per_point, a2_all, a2e, evs[0].measured_s)
         steady = tuple(None if evs[0].window is None else w.steady for w in evs[0].window or ())
+        if OBJECTIVES[self.objective].carrier and evs[0].carrier_window is not None and steady:
+            # a carrier objective counts only when the carrier's vibration is steady as well
+            steady = tuple(_both(d, c.steady) for d, c in zip(steady, evs[0].carrier_window))
         return StencilValues(per_point, samples, active, float(evs[0].settle_s),
                              tuple(ev.capped for ev in evs), tuple(ev.n_particles for ev in evs),
                              steady or (None,) * len(self.points))

@@ -472,12 +472,14 @@ def start_state(prep: Prepared, model, pos):
 class MemberResult(NamedTuple):
     """One member's measurement: dissipated energy (J), cumulative dissipation per block (B,)
     over the window, the health flag (pair overflow, skin violation or non-finite) and the
-    carrier's ∫ a_hole² dt over the window ((m/s²)²·s; 0 without the carrier, Eq. 17)."""
+    carrier's ∫ a_hole² dt over the window ((m/s²)²·s; 0 without the carrier, Eq. 17) and its
+    cumulative value at each block end (B,)."""
 
     dissipated: jnp.ndarray
     per_block: jnp.ndarray
     bad: jnp.ndarray
     carrier_a2: jnp.ndarray | float = 0.0
+    carrier_per_block: jnp.ndarray | None = None
 
 
 def settle_member(prep: Prepared, model, pos, checkpoint: bool = True):
@@ -496,7 +498,7 @@ def measure_member(model, s, n_blocks: int, checkpoint: bool = True, backend=Non
     # a block's path is checked by the rebuild after it: the window's last block is checked here
     last = _pairs.skin_violated(s.pairs, model.skin, model.occupancy)
     bad = health_code(led) | jnp.where(last, 2, 0).astype(jnp.int32)
-    return s, MemberResult(led.dissipated, per_block, bad, led.carrier_a2)
+    return s, MemberResult(led.dissipated, per_block, bad, led.carrier_a2, rec.carrier_a2)
 
 
 def member_dissipation(prep: Prepared, x, pos, angle, checkpoint: bool = True) -> MemberResult:
@@ -519,18 +521,20 @@ def ensemble_dissipation(prep: Prepared, x, checkpoint: bool = True):
     return jax.vmap(per_seed)(prep.pos)
 
 
-def window_stationarity(prep: Prepared, per_block):
+def window_stationarity(prep: Prepared, per_block, unit: str = "J"):
     """The stationarity test (:func:`gearpd_jax.steady.stationarity`) of an ensemble's window:
-    ``per_block`` (S, B) or (B,) cumulative dissipation at the window's block ends (J), seeds
-    averaged, cut into the excitation's cycles (``prep.cycle_s``); the gravity swing is removed
-    from windows of a revolution or more (full frame). Returns a :class:`gearpd_jax.steady.Stationarity`."""
+    ``per_block`` (S, B) or (B,) cumulative dissipation at the window's block ends (J; or
+    another cumulative quantity in ``unit``, such as the carrier's ∫a² dt), seeds averaged,
+    cut into the excitation's cycles (``prep.cycle_s``); the gravity swing is removed from
+    windows of a revolution or more (full frame). Returns a :class:`gearpd_jax.steady.Stationarity`."""
     cum = np.asarray(per_block, float)
     cum = cum.mean(axis=0) if cum.ndim == 2 else cum
     m = prep.model
     step = m.rebuild_every * float(m.dt)
     t = step * np.arange(1, cum.shape[-1] + 1)
     cycle = prep.cycle_s if math.isfinite(prep.cycle_s) and prep.cycle_s > 0 else step
-    return stationarity(per_cycle_series(t, cum, 0.0, cycle), period=prep.revolution_cycles)
+    return stationarity(per_cycle_series(t, cum, 0.0, cycle), period=prep.revolution_cycles,
+                        unit=unit)
 
 
 def per_cycle(prep: Prepared, total):
