@@ -144,15 +144,18 @@ for by, rows in (("rpm", speed_rows), ("load_class", load_rows)):
 # grid with the same seeds. The recorded runs, with the mean and with the pooled De over the
 # speeds, are in `benchmarks/results/robust_damping_effect[_pooled]_xiao2016_400-1200rpm_budget12.5g_2026-12-20/`
 # (`command.txt` has each command); `GEARPD_ROBUST_OUT` points this cell at your own run's `--out`.
-# Read docs/design.md ("Demonstration") before the numbers: the mean of De is the 800 rpm point
-# alone (its empty carrier barely moves), and De depends on the settle through the carrier's
-# undamped free ringing from rest — these figures show the machinery, not a damper to build.
+# Read docs/design.md ("Demonstration") before the numbers: those two runs started the carrier
+# at rest, so De depended on the settle through the carrier's undamped free ringing, and the
+# mean of De was the 800 rpm point alone. The third run (`_pooled_periodic_start`) repeats the
+# pooled one with the carrier on its periodic response (the default now): there the particles
+# raise the isolated hole's vibration many times over at every speed — these figures show the
+# machinery, not a damper to build.
 
 # %%
 import matplotlib.pyplot as plt  # noqa: E402
 
 RUNS = [ROOT / "benchmarks" / "results" / f"robust_damping_effect{kind}_xiao2016_400-1200rpm_budget12.5g_2026-12-20"
-        for kind in ("", "_pooled")]
+        for kind in ("", "_pooled", "_pooled_periodic_start")]
 if os.environ.get("GEARPD_ROBUST_OUT"):
     RUNS = [pathlib.Path(os.environ["GEARPD_ROBUST_OUT"])]
 for robust_dir in RUNS:
@@ -163,6 +166,7 @@ for robust_dir in RUNS:
     rob_it = [json.loads(line) for line in (robust_dir / "iterates.jsonl").read_text().splitlines()
               if line.strip()]
     agg = rob["aggregate"]
+    start = "periodic start" if "periodic_start" in robust_dir.name else "carrier from rest"
     grid = rob["bruteforce"]["grid"]
     fig, ax = plt.subplots(figsize=(7, 4), constrained_layout=True)
     for k, f in enumerate(sorted({r["fill"] for r in grid})):
@@ -176,11 +180,13 @@ for robust_dir in RUNS:
             label="search iterates (ψ varies)")
     o = rob["optimum"]
     ax.set(xlabel="particle diameter (mm)", ylabel=f"De, {agg} over 400/800/1200 rpm",
-           title=f"damping effect ({agg}), load class 4, mass budget {o['max_added_mass_g']:g} g")
+           title=f"damping effect ({agg}, {start}), load class 4, mass budget "
+                 f"{o['max_added_mass_g']:g} g")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    fig.savefig(FIGURES / f"05_robust_damping_effect_{agg}.png", dpi=120)
-    print(f"[{agg}] search optimum d = {o['diameter_mm']:.2f} mm, ψ = {o['fill']:.3f}: De = "
+    tag = agg + ("_periodic_start" if "periodic_start" in robust_dir.name else "")
+    fig.savefig(FIGURES / f"05_robust_damping_effect_{tag}.png", dpi=120)
+    print(f"[{agg}, {start}] search optimum d = {o['diameter_mm']:.2f} mm, ψ = {o['fill']:.3f}: De = "
           f"{o['value']:.4f} ± {o['stderr']:.4f}, {o['added_mass_g']:.2f} g ({o['status']}), cost "
           f"{rob['cost_simulation_equivalents']:.0f} sim-equivalents, {rob['wall_s']['search']:.0f} s")
     for p in o["points"]:

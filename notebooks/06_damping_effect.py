@@ -18,6 +18,12 @@
 # De = 1 − ∫a_p²/∫a_e² of the hole's absolute tangential acceleration (the one direction the
 # carrier moves in) over the measured window.
 #
+# **The carrier's start.** Both runs start the carrier on its periodic response to the imposed
+# motion (`carrier_start="periodic"`, the default): its damping ratio is ~1e-3 (a decay time
+# 2 Me/Ce of 17–90 s), so from rest it would ring at its natural frequency through any window
+# and that ringing, not the damper, would set both rms values. The recorded rows drawn at the
+# end of this notebook were measured from rest (docs/model-form.md, "The carrier's start").
+#
 # **Quick setting** (`GEARPD_QUICK=1`, the tests; illustrative, *not* the paper's case): the
 # cases of notebook 4's quick setting (4 and 5 mm spheres in a 15 × 10 mm hole, the sine shaker
 # at the mesh frequency, 2 ms settling, a 2 ms window) with the same time steps and cadences, so
@@ -162,7 +168,7 @@ print("600 rpm: " + ", ".join(f"{d:g} mm De = {100 * m:+.1f} %" for d, m in zip(
 # %% [markdown]
 # ## The paper's model beside the default (the model-form study)
 # De from the recorded rows of `benchmarks/model_form.py` (docs/model-form.md), not simulated
-# here: the paper's 15 × 30 mm hole, ψ 0.6, load class 4, the `xiao2016` excitation, settled
+# here, measured with the carrier started at rest (before the periodic start): the paper's 15 × 30 mm hole, ψ 0.6, load class 4, the `xiao2016` excitation, settled
 # until stationary, one revolution measured, 4 seeds. `carrier=on`: the default model with the
 # hole on the equivalent carrier; `paper`: the paper's stated choices
 # (`--config xiao2016-paper`), which include the carrier.
