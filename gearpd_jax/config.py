@@ -36,6 +36,11 @@ class SimulationConfig:
 
     Attributes (units in the names; see the module docstring):
         diameter_mm: particle diameter (default 3 mm).
+        diameter2_mm, mix: a two-size bed: the second diameter (mm) and its number fraction
+            ``mix`` in [0, 1) (0, the default: one size). The fill counts both sizes' volume
+            (:func:`gearpd_jax.dem.packing.mixed_counts`); the time step is the smaller
+            sphere's. The ``table4`` law (one row per diameter) and the design path (one
+            diameter per design) refuse a mixed bed.
         fill: filling rate ψ in (0, 1], read as ``fill_basis`` says.
         fill_basis: ``bulk`` (default: ψ is the bulk bed volume over the cavity volume,
             N = round(ψ φ_bed V / v_p)) or ``solid`` (ψ is the spheres' own volume over the
@@ -94,6 +99,8 @@ class SimulationConfig:
     """
 
     diameter_mm: float = 3.0
+    diameter2_mm: float | None = None
+    mix: float = 0.0
     fill: float = 0.6
     fill_basis: str = "bulk"
     bed_fraction: float = 0.6
@@ -165,6 +172,11 @@ class SimulationConfig:
     def count_fraction(self) -> float:
         """The solid fraction N counts with: φ_bed on the bulk basis, 1 on the solid basis."""
         return float(self.bed_fraction) if self.fill_basis == "bulk" else 1.0
+
+    @property
+    def mixed(self) -> bool:
+        """Whether the bed has two sizes (``mix > 0``)."""
+        return self.mix > 0
 
     @property
     def auto_settle(self) -> bool:
@@ -278,6 +290,15 @@ def validate(c: SimulationConfig) -> None:
             f"diameter_mm: {c.diameter_mm} mm does not fit in the hole "
             f"({c.hole_diameter_mm} mm diameter × {c.hole_depth_mm} mm deep)"
         )
+    _num("mix", c.mix, 0, 1, hi_open=True)
+    if c.diameter2_mm is not None:
+        _num("diameter2_mm", c.diameter2_mm, 0, lo_open=True)
+        if c.diameter2_mm >= limit:
+            raise ValueError(
+                f"diameter2_mm: {c.diameter2_mm} mm does not fit in the hole "
+                f"({c.hole_diameter_mm} mm diameter × {c.hole_depth_mm} mm deep)")
+    if c.mix > 0 and c.diameter2_mm is None:
+        raise ValueError(f"mix: {c.mix} of a second size needs diameter2_mm")
     _num("fill", c.fill, 0, 1, lo_open=True)
     _num("bed_fraction", c.bed_fraction, 0, 0.74048, lo_open=True)
     _num("restitution", c.restitution, 0, 1, lo_open=True)
@@ -304,6 +325,9 @@ def validate(c: SimulationConfig) -> None:
     if c.law == "table4" and not lo <= c.diameter_mm <= hi:
         raise ValueError(f"diameter_mm: law 'table4' tabulates {lo:g}–{hi:g} mm, got "
                          f"{c.diameter_mm!r} mm (use law 'linear' for Eq. 15's stiffness at any size)")
+    if c.law == "table4" and c.mix > 0:
+        raise ValueError("law: 'table4' has one row of coefficients per diameter and no rule for "
+                         "a mixed bed; use 'hertz' or 'linear' with mix > 0")
     if c.fill_basis not in FILL_BASES:
         raise ValueError(f"fill_basis: unknown basis {c.fill_basis!r}; expected one of {FILL_BASES}")
     _num("sine_accel", c.sine_accel, 0)

@@ -40,7 +40,13 @@ from gearpd_jax.dem.materials import (
     rayleigh_time,
 )
 from gearpd_jax.dem.model import Model
-from gearpd_jax.dem.packing import densest_count, particle_count, random_packing
+from gearpd_jax.dem.packing import (
+    densest_count,
+    mixed_counts,
+    mixed_packing,
+    particle_count,
+    random_packing,
+)
 from gearpd_jax.gear import paper
 from gearpd_jax.rollout import resolve_backend
 from gearpd_jax.steady import cycle_time, per_cycle_series, revolution_cycles, stationarity
@@ -68,8 +74,22 @@ def characteristic_speed(cfg: SimulationConfig) -> float:
     return max(1.0, fall, 2.0 * shake_v)
 
 
+def bed_counts(cfg: SimulationConfig) -> tuple[int, int]:
+    """(spheres of ``diameter_mm``, spheres of ``diameter2_mm``) the fill asks for (the second
+    0 for a one-size bed)."""
+    hole_r, depth = cfg.hole_diameter_mm * 0.5e-3, cfg.hole_depth_mm * 1e-3
+    if not cfg.mixed:
+        return particle_count(cfg.diameter_mm * 1e-3, cfg.fill, hole_r, depth,
+                              cfg.count_fraction), 0
+    return mixed_counts(cfg.diameter_mm * 1e-3, float(cfg.diameter2_mm) * 1e-3, cfg.mix, cfg.fill,
+                        hole_r, depth, cfg.count_fraction)
+
+
 def time_step_bounds(cfg: SimulationConfig, v_char: float) -> tuple[float, float, float]:
-    """(default dt, largest safe dt, contact time) in s for this configuration."""
+    """(default dt, largest safe dt, contact time) in s for this configuration (a mixed bed:
+    the smaller sphere's, whose contacts are the shortest)."""
+    if cfg.mixed and float(cfg.diameter2_mm) < cfg.diameter_mm:
+        return time_step_bounds(cfg.replace(diameter_mm=float(cfg.diameter2_mm), mix=0.0), v_char)
     r = cfg.diameter_mm * 0.5e-3
     mat = Material(cfg.youngs_modulus, cfg.poisson, cfg.density)
     wall = Material(cfg.wall_youngs_modulus, cfg.wall_poisson, cfg.density)
@@ -118,9 +138,7 @@ def estimate(cfg: SimulationConfig) -> dict:
     """What a case will cost, from its configuration alone (nothing is allocated): the particle
     count, the estimated peak memory (bytes), the time step (s) and the steps of the settle (at
     most, for ``"auto"``) and of the measured window."""
-    r = cfg.diameter_mm * 0.5e-3
-    n = particle_count(2 * r, cfg.fill, cfg.hole_diameter_mm * 0.5e-3, cfg.hole_depth_mm * 1e-3,
-                       cfg.count_fraction)
+    n = sum(bed_counts(cfg))
     dt = cfg.dt if cfg.dt is not None else time_step_bounds(cfg, characteristic_speed(cfg))[0]
     settle = cfg.settle_max if cfg.auto_settle else cfg.settle
     return {"n_particles": n, "memory_bytes": MEMORY_BASE_BYTES + MEMORY_PER_PARTICLE_BYTES * n,
@@ -239,10 +257,15 @@ def build(cfg: SimulationConfig, n_particles: int | None = None, stage=None):
     Returns:
         (model, positions (N, 3) numpy array in m, info dict with dt bounds and v_char).
     """
-    dtype = dtype_of(cfg)
+    dtype_of(cfg)  # float64 without x64 mode is refused before any work
     r = cfg.diameter_mm * 0.5e-3
     hole_r = cfg.hole_diameter_mm * 0.5e-3
     depth = cfg.hole_depth_mm * 1e-3
+    stage = stage or (lambda text, part=None: None)
+    if cfg.mixed:
+        if n_particles is not None:
+            raise ValueError("n_particles: a mixed bed's counts come from its fill and mix")
+        return _build_mixed(cfg, stage)
     n = n_particles if n_particles is not None else particle_count(
         2 * r, cfg.fill, hole_r, depth, cfg.count_fraction)
     n_asked = n
@@ -255,7 +278,6 @@ def build(cfg: SimulationConfig, n_particles: int | None = None, stage=None):
             f"dt: {cfg.dt:.3g} s is too large for the contact stiffness (contact time "
             f"{tc:.3g} s at {v_char:.2g} m/s); the largest safe value is {dt_safe:.3g} s"
         )
-    stage = stage or (lambda text, part=None: None)
     stage(f"packing {n} spheres of {cfg.diameter_mm:g} mm", "packing")
     try:
         pos = random_packing(n, r, hole_r, depth, seed=cfg.seed)
@@ -267,6 +289,40 @@ def build(cfg: SimulationConfig, n_particles: int | None = None, stage=None):
         stage(f"solid fill basis: {n_asked} spheres asked, {n} placed (the densest count "
               f"for seed {cfg.seed})", "packing")
         pos = random_packing(n, r, hole_r, depth, seed=cfg.seed)
+    model = _model(cfg, np.full((n,), r), dt_default, v_char, stage)
+    info = dict(dt_default=dt_default, dt_safe=dt_safe, contact_time=tc, v_char=v_char,
+                n_requested=n_asked, fill_capped=n < n_asked)
+    return model, pos, info
+
+
+def _build_mixed(cfg: SimulationConfig, stage):
+    """:func:`build` of a two-size bed (no cap: a bed that does not pack is refused)."""
+    n1, n2 = bed_counts(cfg)
+    d1, d2 = cfg.diameter_mm, float(cfg.diameter2_mm)
+    if n1 + n2 < 1:
+        raise ValueError(f"fill: {cfg.fill} gives no particle of {d1:g}/{d2:g} mm in this hole")
+    v_char = characteristic_speed(cfg)
+    dt_default, dt_safe, tc = time_step_bounds(cfg, v_char)
+    if cfg.dt is not None and cfg.dt > dt_safe:
+        raise ValueError(
+            f"dt: {cfg.dt:.3g} s is too large for the contact stiffness (contact time "
+            f"{tc:.3g} s at {v_char:.2g} m/s); the largest safe value is {dt_safe:.3g} s")
+    stage(f"packing {n1} spheres of {d1:g} mm and {n2} of {d2:g} mm", "packing")
+    pos = mixed_packing(n1, d1 * 0.5e-3, n2, d2 * 0.5e-3, cfg.hole_diameter_mm * 0.5e-3,
+                        cfg.hole_depth_mm * 1e-3, seed=cfg.seed)
+    radius = np.r_[np.full(n1, d1 * 0.5e-3), np.full(n2, d2 * 0.5e-3)]
+    model = _model(cfg, radius, dt_default, v_char, stage)
+    info = dict(dt_default=dt_default, dt_safe=dt_safe, contact_time=tc, v_char=v_char,
+                n_requested=n1 + n2, fill_capped=False, n_by_size=(n1, n2))
+    return model, pos, info
+
+
+def _model(cfg: SimulationConfig, radius, dt_default: float, v_char: float, stage) -> Model:
+    """The Model of ``cfg`` for particles of ``radius`` (N,), m."""
+    dtype = dtype_of(cfg)
+    r_max, r_min = float(np.max(radius)), float(np.min(radius))
+    hole_r = cfg.hole_diameter_mm * 0.5e-3
+    depth = cfg.hole_depth_mm * 1e-3
     carrier = carrier_params(cfg)
     if cfg.excitation == "gear":
         stage(f"gear model ({cfg.gear_preset} preset, load class {cfg.load_class}, "
@@ -275,10 +331,10 @@ def build(cfg: SimulationConfig, n_particles: int | None = None, stage=None):
     # A run is whole chunks: cover a default chunk more, so that simulate's rounding up does not
     # solve the gear's torsional model a second time (cover_excitation).
     exc = make_excitation(cfg, cfg.settle_horizon + cfg.duration + TABLE_MARGIN_STEPS * dt)
-    skin = 0.1 * 2 * r
+    skin = 0.1 * 2 * r_min
     # Cadence: a particle at 2 v_char covers at most a quarter of the skin between rebuilds.
     rebuild_every = int(max(1, min(MAX_REBUILD_EVERY, skin / (4.0 * 2.0 * v_char * dt))))
-    cutoff = 2 * r + skin
+    cutoff = 2 * r_max + skin
     margin = cutoff
     box = (2 * hole_r + 2 * margin, 2 * hole_r + 2 * margin, depth + 2 * margin)
     law = CONTACT_LAWS[cfg.law](
@@ -289,7 +345,7 @@ def build(cfg: SimulationConfig, n_particles: int | None = None, stage=None):
     )
     f = lambda x: jnp.asarray(x, dtype)  # noqa: E731
     model = Model(
-        radius=jnp.full((n,), r, dtype),
+        radius=jnp.asarray(radius, dtype),
         material=jax.tree.map(f, Material(cfg.youngs_modulus, cfg.poisson, cfg.density)),
         wall_material=jax.tree.map(f, Material(cfg.wall_youngs_modulus, cfg.wall_poisson, cfg.density)),
         restitution=f(cfg.restitution),
@@ -305,13 +361,10 @@ def build(cfg: SimulationConfig, n_particles: int | None = None, stage=None):
         frame=cfg.frame,
         skin=skin,
         rebuild_every=rebuild_every,
-        r_max=r,
+        r_max=r_max,
         box=box,
     )
-    model = start_carrier(model, cfg)
-    info = dict(dt_default=dt_default, dt_safe=dt_safe, contact_time=tc, v_char=v_char,
-                n_requested=n_asked, fill_capped=n < n_asked)
-    return model, pos, info
+    return start_carrier(model, cfg)
 
 
 def shared_step(configs) -> tuple[float, int]:
@@ -536,7 +589,9 @@ def simulate(config: SimulationConfig | None = None, *, progress: bool = True, l
     stage = _Stages(log if progress else None, t_start)
     est = check_size(cfg)  # before anything is allocated
     if progress:
-        stage(f"{est['n_particles']:,} spheres of {cfg.diameter_mm:g} mm, about "
+        sizes = (f"{cfg.diameter_mm:g} and {cfg.diameter2_mm:g} mm (number fraction {cfg.mix:g} "
+                 "of the second)" if cfg.mixed else f"{cfg.diameter_mm:g} mm")
+        stage(f"{est['n_particles']:,} spheres of {sizes}, about "
               f"{est['memory_bytes'] / 2**30:.1f} GiB, dt {est['dt_s']:.3g} s: "
               + (f"settle until steady (at most {est['settle_steps']:,} steps)" if cfg.auto_settle
                  else f"settle {est['settle_steps']:,} steps")
@@ -752,6 +807,8 @@ def _summary(cfg, runner, state, e0, t_meas0, steps, info, wall, all_steps):
     out = {
         "n_particles": model.n,
         "diameter_mm": cfg.diameter_mm,
+        **({"diameter2_mm": cfg.diameter2_mm, "mix": cfg.mix,
+            "n_particles_by_size": list(info["n_by_size"])} if cfg.mixed else {}),
         "fill": cfg.fill,
         "rpm": cfg.rpm,
         "excitation": cfg.excitation,

@@ -57,6 +57,32 @@ def test_elastic_pair_impact_matches_hertz(v):
     assert vrel == pytest.approx(v, rel=1e-3)
 
 
+@pytest.mark.parametrize("e", [1.0, 0.6])
+def test_unequal_pair_impact_matches_hertz_and_conserves_momentum(e):
+    """A 3 mm and a 1.8 mm sphere (a two-size bed's contact): Hertz with R* = r1 r2/(r1 + r2) and
+    m* = m1 m2/(m1 + m2) sets the peak overlap and contact time; momentum is conserved and the
+    relative speed comes back times e."""
+    r2 = 0.6 * R
+    m2 = 7850.0 * 4 / 3 * math.pi * r2**3
+    r_eff, m_eff = R * r2 / (R + r2), M * m2 / (M + m2)
+    v = 0.5
+    tc = hertz_time_exact(r_eff, m_eff, v)
+    dt = tc / 400
+    model = make_model([R, r2], e=e, dt=dt)
+    gap = 1.5 * v * dt
+    pos = [[-R - gap / 2, 0, 0], [r2 + gap / 2, 0, 0]]
+    vel = [[v * m2 / (M + m2), 0, 0], [-v * M / (M + m2), 0, 0]]  # centre of mass at rest
+    s, tr = trajectory(model, start(model, pos, vel), 700)
+    delta = R + r2 - np.linalg.norm(np.asarray(tr[0][:, 0] - tr[0][:, 1]), axis=1)
+    if e == 1.0:
+        assert delta.max() == pytest.approx(float(gp.dem.hertz_peak_overlap(r_eff, m_eff, E_STAR, v)),
+                                            rel=0.01)
+        assert np.sum(delta > 0) * dt == pytest.approx(tc, rel=0.01)
+    p = M * float(s.vel[0, 0]) + m2 * float(s.vel[1, 0])
+    assert abs(p) <= 1e-9 * M * v
+    assert float(s.vel[1, 0] - s.vel[0, 0]) == pytest.approx(e * v, rel=0.01)
+
+
 def test_elastic_wall_impact_matches_hertz():
     v = 1.0
     tc = hertz_time_exact(R, M, v)

@@ -31,9 +31,9 @@ pytestmark = pytest.mark.skipif(not _native.available(),
                                 reason=f"native kernel not built: {_native.reason()}")
 
 
-def _case(carrier=True, occupancy=False, frame="full", law="hertz"):
+def _case(carrier=True, occupancy=False, frame="full", law="hertz", **kw):
     cfg = gp.SimulationConfig(diameter_mm=2.0, hole_depth_mm=6.0, fill=0.6, excitation="sine",
-                              carrier=carrier, frame=frame, rolling_friction=0.02, law=law)
+                              carrier=carrier, frame=frame, rolling_friction=0.02, law=law, **kw)
     model, pos, _ = gp.build(cfg)
     if occupancy:
         w = np.linspace(0.0, 1.0, model.n)
@@ -60,11 +60,14 @@ def _compare(a, b, rtol):
             np.testing.assert_allclose(x, y, rtol=0, atol=rtol * scale, err_msg=name)
 
 
-@pytest.mark.parametrize("carrier,occupancy,frame", [(True, False, "full"), (False, True, "full"),
-                                                     (False, False, "paper")],
-                         ids=["carrier", "occupancy", "paper-frame"])
-def test_native_block_equals_jax_steps(carrier, occupancy, frame):
-    model, s = _case(carrier, occupancy, frame)
+@pytest.mark.parametrize("carrier,occupancy,frame,kw", [
+    (True, False, "full", {}), (False, True, "full", {}), (False, False, "paper", {}),
+    (False, False, "full", {"diameter2_mm": 1.2, "mix": 0.5})],
+    ids=["carrier", "occupancy", "paper-frame", "two-size-bed"])
+def test_native_block_equals_jax_steps(carrier, occupancy, frame, kw):
+    model, s = _case(carrier, occupancy, frame, **kw)
+    if kw:
+        assert len(set(np.asarray(model.radius).tolist())) == 2
     assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(s) if jnp.issubdtype(x.dtype, jnp.floating))
     nat = NATIVE
     assert supports(model)

@@ -190,3 +190,31 @@ def test_impossible_count_names_fill_and_the_densest_count():
 def test_densest_count_is_at_least_the_lattice():
     r, depth = 3e-3, 30e-3
     assert P.densest_count(r, HOLE_R, depth, seed=0) > _lattice_count(r, HOLE_R, depth, seed=0)
+
+
+@pytest.mark.parametrize("d1, d2, mix, fill", [(7.0, 3.0, 0.5, 0.3), (3.0, 7.0, 0.3, 0.6),
+                                               (5.0, 2.0, 0.8, 0.6)])
+def test_mixed_bed_counts_and_packing(d1, d2, mix, fill):
+    """Two sizes: the counts hold the fill's solid volume (to one sphere of either size) with
+    the asked number fraction; the packing has no overlap, stays inside the walls, puts the
+    first size first and is reproducible from the seed."""
+    depth = 30e-3
+    n1, n2 = P.mixed_counts(d1 * 1e-3, d2 * 1e-3, mix, fill, HOLE_R, depth, 0.6)
+    v1, v2 = math.pi / 6 * (d1 * 1e-3) ** 3, math.pi / 6 * (d2 * 1e-3) ** 3
+    target = fill * 0.6 * math.pi * HOLE_R**2 * depth
+    assert abs(n1 * v1 + n2 * v2 - target) <= max(v1, v2)
+    assert abs(n2 / (n1 + n2) - mix) <= 1.0 / (n1 + n2)
+    r = np.r_[np.full(n1, d1 * 0.5e-3), np.full(n2, d2 * 0.5e-3)]
+    pos = P.mixed_packing(n1, d1 * 0.5e-3, n2, d2 * 0.5e-3, HOLE_R, depth, seed=3)
+    assert pos.shape == (n1 + n2, 3)
+    dist = np.linalg.norm(pos[:, None] - pos[None], axis=-1) + np.eye(len(pos))
+    assert np.all(dist >= r[:, None] + r[None, :])
+    assert np.all(np.hypot(pos[:, 0], pos[:, 1]) + r <= HOLE_R + 1e-15)
+    assert np.all(np.abs(pos[:, 2]) + r <= depth / 2 + 1e-15)
+    np.testing.assert_array_equal(pos, P.mixed_packing(n1, d1 * 0.5e-3, n2, d2 * 0.5e-3, HOLE_R,
+                                                       depth, seed=3))
+
+
+def test_mixed_bed_that_does_not_pack_names_fill():
+    with pytest.raises(ValueError, match="^fill: .*no room"):
+        P.mixed_packing(10, 2.5e-3, 200, 1.5e-3, HOLE_R, 10e-3, seed=0, attempts_per_sphere=2000)

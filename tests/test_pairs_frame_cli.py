@@ -85,6 +85,9 @@ def test_particle_count_and_packing():
     (dict(load_class=9), "load_class"), (dict(frame="lab"), "frame"),
     (dict(excitation="quake"), "excitation"), (dict(precision=16), "precision"),
     (dict(carrier_start="still"), "carrier_start"),
+    (dict(mix=0.5), "mix"), (dict(mix=1.0, diameter2_mm=2.0), "mix"),
+    (dict(mix=0.5, diameter2_mm=15.0), "diameter2_mm"),
+    (dict(mix=0.5, diameter2_mm=2.0, law="table4"), "law"),
 ])
 def test_bad_config_names_the_argument(kw, name):
     with pytest.raises(ValueError, match=f"^{name}:"):

@@ -3,6 +3,7 @@ and the wall time and the energy balance are reported whole."""
 
 import math
 
+import numpy as np
 import pytest
 
 import gearpd_jax as gp
@@ -73,3 +74,22 @@ def test_float64_without_x64_mode_is_refused_naming_precision():
     assert out.returncode == 0, out.stderr[-2000:]
     assert "REFUSED precision: 64 needs JAX's float64 mode" in out.stdout
     assert "RAN32 True" in out.stdout
+
+
+def test_two_size_bed_runs_with_the_smaller_spheres_step_and_closes_its_energy_balance():
+    cfg = gp.SimulationConfig(diameter_mm=5.0, diameter2_mm=3.0, mix=0.5, fill=0.4,
+                              hole_depth_mm=10.0, excitation="sine", settle=2e-3, duration=2e-3)
+    r = gp.simulate(cfg, progress=False, log=lambda m: None)
+    s = r.summary
+    n1, n2 = s["n_particles_by_size"]
+    assert n1 > 0 and n2 > 0 and s["n_particles"] == n1 + n2
+    assert s["diameter2_mm"] == 3.0 and s["mix"] == 0.5
+    np.testing.assert_array_equal(np.asarray(r.model.radius),
+                                  np.r_[np.full(n1, 2.5e-3), np.full(n2, 1.5e-3)])
+    small = cfg.replace(diameter_mm=3.0, diameter2_mm=None, mix=0.0)
+    assert s["dt_s"] == pytest.approx(gp.simulation.time_step_bounds(
+        small, gp.simulation.characteristic_speed(small))[0], rel=1e-12)
+    assert s["collisions"]["particle_particle"] + s["collisions"]["particle_wall"] > 0
+    assert s["energy_balance_rel_error"] < 1e-2
+    with pytest.raises(ValueError, match="^mix: the design path"):
+        gp.design.DesignSpec(config={"diameter2_mm": 3.0, "mix": 0.5})

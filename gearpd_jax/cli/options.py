@@ -11,6 +11,10 @@ import math
 SIM_OPTIONS = [
     # (flag, config key, type, help)
     ("--diameter-mm", "diameter_mm", float, "particle diameter, mm (default 3)"),
+    ("--diameter2-mm", "diameter2_mm", float, "a second particle diameter, mm, for a two-size "
+     "bed (with --mix)"),
+    ("--mix", "mix", float, "number fraction of --diameter2-mm spheres in the bed, in [0, 1) "
+     "(default 0: one size)"),
     ("--fill", "fill", float, "filling rate ψ in (0, 1]: bulk bed volume / hole volume (default 0.6)"),
     ("--bed-fraction", "bed_fraction", float, "solid fraction of the bed φ_bed (default 0.6)"),
     ("--restitution", "restitution", float, "coefficient of restitution e in (0, 1] (default 0.7)"),

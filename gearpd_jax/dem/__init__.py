@@ -20,7 +20,8 @@ __getattr__, __dir__, __all__ = attach(__name__, {
     "Kinematics": "excitation",
     "State": "integrate", "Forces": "integrate", "step": "integrate", "initial_state": "integrate",
     "run_blocks": "integrate", "energies": "integrate",
-    "particle_count": "packing", "random_packing": "packing",
+    "particle_count": "packing", "random_packing": "packing", "mixed_counts": "packing",
+    "mixed_packing": "packing",
     "hertz_contact_time": "materials", "hertz_peak_overlap": "materials",
     "hertz_peak_force": "materials", "damping_beta": "materials",
 })

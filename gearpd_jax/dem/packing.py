@@ -46,6 +46,64 @@ def particle_count(diameter: float, fill: float, hole_radius: float, hole_depth:
     return int(round(fill * bed_fraction * v_cav / v_p))
 
 
+def mixed_counts(diameter: float, diameter2: float, mix: float, fill: float, hole_radius: float,
+                 hole_depth: float, bed_fraction: float = 0.6) -> tuple[int, int]:
+    """(N1, N2) of a two-size bed whose number fraction of the second size is ``mix``: the
+    solid volume ψ · φ_bed · V_cavity = N1 v1 + N2 v2 with N2 = round(mix (N1 + N2)); all
+    lengths in m (``bed_fraction`` as in :func:`particle_count`)."""
+    v_cav = math.pi * hole_radius**2 * hole_depth
+    v1, v2 = math.pi / 6.0 * diameter**3, math.pi / 6.0 * diameter2**3
+    n = int(round(fill * bed_fraction * v_cav / ((1.0 - mix) * v1 + mix * v2)))
+    n2 = int(round(mix * n))
+    return n - n2, n2
+
+
+def mixed_packing(n1: int, radius1: float, n2: int, radius2: float, hole_radius: float,
+                  hole_depth: float, seed: int = 0, gap: float = 0.02,
+                  attempts_per_sphere: int = 20000) -> np.ndarray:
+    """Random non-overlapping positions ((n1 + n2), 3), m, of a two-size bed: the ``n1``
+    spheres of ``radius1`` first, then the ``n2`` of ``radius2``; reproducible from ``seed``.
+
+    The larger spheres are placed by :func:`random_packing`; the smaller are then inserted one
+    by one at uniformly drawn points inside the walls, kept when they clear every sphere placed
+    so far by a gap ``gap`` of the pair's contact distance (random sequential addition). A
+    loose bed (ψ ≤ 0.6 of φ_bed = 0.6) leaves room for that; a sphere that finds none within
+    ``attempts_per_sphere`` draws raises.
+
+    Raises:
+        ValueError: naming ``fill`` when the bed cannot be placed.
+    """
+    big_first = radius1 >= radius2
+    (nb, rb), (ns, rs) = ((n1, radius1), (n2, radius2)) if big_first else ((n2, radius2), (n1, radius1))
+    big = random_packing(nb, rb, hole_radius, hole_depth, seed=seed, gap=gap) if nb else np.zeros((0, 3))
+    rng = np.random.default_rng([seed, 1])  # a stream of its own: the big spheres' stays as it is
+    lim, zlim = hole_radius - rs, hole_depth / 2 - rs
+    if lim <= 0 or zlim < 0:
+        raise ValueError(f"fill: a sphere of {2e3 * rs:g} mm does not fit in the hole")
+    pts = list(big)
+    radii = [rb] * len(big)
+    for k in range(ns):
+        for _ in range(attempts_per_sphere // 256 + 1):
+            cand = rng.uniform(-1.0, 1.0, (256, 3)) * np.array([lim, lim, zlim])
+            cand = cand[np.hypot(cand[:, 0], cand[:, 1]) <= lim]
+            if pts:
+                d = np.linalg.norm(cand[:, None, :] - np.asarray(pts)[None], axis=-1)
+                ok = np.all(d >= (np.asarray(radii) + rs) * (1 + gap), axis=1)
+                cand = cand[ok]
+            if len(cand):
+                pts.append(cand[0])
+                radii.append(rs)
+                break
+        else:
+            raise ValueError(
+                f"fill: after {len(pts)} spheres ({nb} of {2e3 * rb:g} mm, {k} of {2e3 * rs:g} mm) "
+                f"no room was found for the next {2e3 * rs:g} mm sphere; lower the fill or the mix")
+    out = np.asarray(pts, float).reshape(-1, 3)
+    if big_first:
+        return out
+    return np.concatenate([out[nb:], out[:nb]])  # the n1 spheres of radius1 first
+
+
 def _fcc_sites(radius, hole_radius, half_depth, spacing, shift):
     a = spacing * math.sqrt(2.0)  # cubic cell edge of an FCC lattice with nearest distance = spacing
     basis = np.array([[0, 0, 0], [0.5, 0.5, 0], [0.5, 0, 0.5], [0, 0.5, 0.5]]) * a

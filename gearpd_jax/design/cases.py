@@ -104,8 +104,8 @@ def bed_key(cfg: SimulationConfig) -> tuple:
     the same spheres in the same hole is a valid start under any of them, and each case's own
     settle re-equilibrates it. The seed is, so an ensemble over seeds stays an ensemble of
     independent packings."""
-    return (cfg.diameter_mm, cfg.fill, cfg.bed_fraction, cfg.hole_diameter_mm, cfg.hole_depth_mm,
-            cfg.precision, cfg.seed)
+    return (cfg.diameter_mm, cfg.diameter2_mm if cfg.mixed else None, cfg.mix, cfg.fill,
+            cfg.bed_fraction, cfg.hole_diameter_mm, cfg.hole_depth_mm, cfg.precision, cfg.seed)
 
 
 def run_cases(configs, *, out=None, tags=None, history=None, progress: bool = True, log=None,

@@ -231,7 +231,9 @@ class DesignSpec:
             raise ValueError(f"holes: expected a positive integer, got {self.holes!r}")
         if len(self.seeds) < 1:
             raise ValueError("seeds: need at least one seed")
-        self.base_config(3.0, 0.6, 0.7)  # validates the rest
+        if self.base_config(3.0, 0.6, 0.7).mixed:  # validates the rest
+            raise ValueError("mix: the design path has one diameter per design; run mixed beds "
+                             "with simulate / gearpd cases")
 
     def base_config(self, diameter_mm, fill, restitution, friction=None,
                     rolling_friction=None) -> SimulationConfig:
