@@ -178,6 +178,7 @@ def test_batched_sweep_appends_per_batch_and_resumes(monkeypatch, tmp_path):
     assert len(_rows(out)) == 8
 
 
+@pytest.mark.slow  # 26 s; the one-time re-run rule is also tested on the stencil (tests/test_design.py)
 def test_sweep_reruns_a_tripped_batch_then_records_it_as_failed(monkeypatch, tmp_path):
     """Health flags trip: one re-run with more head-room and half the cadence; tripping again
     writes 'failed' rows, the sweep goes on, and a rerun of the sweep retries only those."""
