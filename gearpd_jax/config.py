@@ -179,6 +179,13 @@ class SimulationConfig:
         return self.mix > 0
 
     @property
+    def second_diameter_mm(self) -> float:
+        """``diameter2_mm`` of a mixed bed (``ValueError`` naming it when unset)."""
+        if self.diameter2_mm is None:
+            raise ValueError("diameter2_mm: a mixed bed needs the second diameter")
+        return float(self.diameter2_mm)
+
+    @property
     def auto_settle(self) -> bool:
         """Whether the settle ends at steady state (``settle="auto"``)."""
         return isinstance(self.settle, str)

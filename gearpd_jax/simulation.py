@@ -81,15 +81,15 @@ def bed_counts(cfg: SimulationConfig) -> tuple[int, int]:
     if not cfg.mixed:
         return particle_count(cfg.diameter_mm * 1e-3, cfg.fill, hole_r, depth,
                               cfg.count_fraction), 0
-    return mixed_counts(cfg.diameter_mm * 1e-3, float(cfg.diameter2_mm) * 1e-3, cfg.mix, cfg.fill,
+    return mixed_counts(cfg.diameter_mm * 1e-3, cfg.second_diameter_mm * 1e-3, cfg.mix, cfg.fill,
                         hole_r, depth, cfg.count_fraction)
 
 
 def time_step_bounds(cfg: SimulationConfig, v_char: float) -> tuple[float, float, float]:
     """(default dt, largest safe dt, contact time) in s for this configuration (a mixed bed:
     the smaller sphere's, whose contacts are the shortest)."""
-    if cfg.mixed and float(cfg.diameter2_mm) < cfg.diameter_mm:
-        return time_step_bounds(cfg.replace(diameter_mm=float(cfg.diameter2_mm), mix=0.0), v_char)
+    if cfg.mixed and cfg.second_diameter_mm < cfg.diameter_mm:
+        return time_step_bounds(cfg.replace(diameter_mm=cfg.second_diameter_mm, mix=0.0), v_char)
     r = cfg.diameter_mm * 0.5e-3
     mat = Material(cfg.youngs_modulus, cfg.poisson, cfg.density)
     wall = Material(cfg.wall_youngs_modulus, cfg.wall_poisson, cfg.density)
@@ -298,7 +298,7 @@ def build(cfg: SimulationConfig, n_particles: int | None = None, stage=None):
 def _build_mixed(cfg: SimulationConfig, stage):
     """:func:`build` of a two-size bed (no cap: a bed that does not pack is refused)."""
     n1, n2 = bed_counts(cfg)
-    d1, d2 = cfg.diameter_mm, float(cfg.diameter2_mm)
+    d1, d2 = cfg.diameter_mm, cfg.second_diameter_mm
     if n1 + n2 < 1:
         raise ValueError(f"fill: {cfg.fill} gives no particle of {d1:g}/{d2:g} mm in this hole")
     v_char = characteristic_speed(cfg)
