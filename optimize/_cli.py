@@ -431,8 +431,24 @@ def _write_or_fallback(path, write) -> str:
     return written
 
 
+def unsteady_points(optimum: dict) -> list[str]:
+    """The operating points of ``optimum`` whose window failed the steady-state test."""
+    pts = optimum.get("points") or []
+    if pts:
+        return [f"{p['rpm']:g} rpm, load class {p['load_class']}" for p in pts
+                if p.get("steady") is False]
+    return ["its operating point"] if optimum.get("steady") is False else []
+
+
 def print_result(out: dict, as_json: bool) -> None:
-    """The search result on stdout: the JSON object, or a readable summary."""
+    """The search result on stdout: the JSON object, or a readable summary; on stderr, a
+    warning when the optimum's window is not stationary at some operating point."""
+    bad = unsteady_points(out["optimum"])
+    if bad:
+        print(f"optimize: warning: the optimum's window is not stationary at {'; '.join(bad)} "
+              "(the steady-state test of its dissipation, and of the carrier's vibration for a "
+              "carrier objective): its value may hold part of a transient; settle or measure "
+              "longer", file=sys.stderr)
     if as_json:
         print(json.dumps(out))
         return
@@ -445,7 +461,7 @@ def print_result(out: dict, as_json: bool) -> None:
           f"{what}{o['value']:.4g} ± {o['stderr']:.2g} {obj['unit']}{agg}")
     for pt in o.get("points", []) if agg else []:
         print(f"  {pt['rpm']:g} rpm, load class {pt['load_class']}: {pt['value']:.4g} ± "
-              f"{pt['stderr']:.2g}")
+              f"{pt['stderr']:.2g}" + ("  (not steady)" if pt.get("steady") is False else ""))
     if "confirmation" in o:
         c = o["confirmation"]
         print(f"  on fresh seeds {c['seeds'][0]}–{c['seeds'][1]}: {c['value']:.4g} ± "

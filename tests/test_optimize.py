@@ -458,3 +458,21 @@ def test_bruteforce_optimum_is_the_best_point_that_packs(monkeypatch):
     assert bf["best_capped"]["diameter_mm"] == 7.0 and bf["best_capped"]["value"] > bf["optimum_value"]
     assert [r["status"] for r in bf["curve"]] == ["ok", "ok", "ok", "capped"]
     assert all(t["diameter_mm"] != 7.0 for t in bf["tied_with_optimum"])
+
+
+def test_an_optimum_that_is_not_steady_is_flagged_on_stderr(capsys):
+    from optimize._cli import print_result
+
+    pts = [{"rpm": 400.0, "load_class": 4, "value": -5.0, "stderr": 0.5, "steady": False},
+           {"rpm": 800.0, "load_class": 4, "value": -4.0, "stderr": 0.5, "steady": True}]
+    out = {"optimum": {"diameter_mm": 5.0, "fill": 0.3, "restitution": 0.7, "value": -4.5,
+                       "stderr": 0.3, "points": pts},
+           "objective": {"name": "damping-effect", "unit": "1", "sense": "max"},
+           "aggregate": "mean", "operating_points": [[400.0, 4], [800.0, 4]],
+           "cost_simulation_equivalents": 3.0, "wall_s": {"search": 1.0}}
+    print_result(out, as_json=True)
+    err = capsys.readouterr().err
+    assert "not stationary at 400 rpm, load class 4" in err and "800 rpm" not in err
+    pts[0]["steady"] = True
+    print_result(out, as_json=True)
+    assert "not stationary" not in capsys.readouterr().err
