@@ -36,6 +36,10 @@ def _error(capsys, argv):
     (["simulate", "--dt", "-1e-7"], "--dt:"),
     (["simulate", "--duration", "0"], "--duration:"),
     (["simulate", "--duration", "-2.5e-3"], "--duration:"),
+    (["simulate", "--carrier", "--carrier-stiffness", "-5"], "--carrier-stiffness:"),
+    (["simulate", "--carrier", "--carrier-start", "still"], "--carrier-start:"),
+    (["simulate", "--mix", "0.5"], "--mix:"),
+    (["cases", "--diameter2-mm", "20", "--mix", "0.5", "--out", "x.jsonl"], "--diameter2-mm:"),
     (["cases", "--rpm", "1:1000000:1", "--out", "x.jsonl"], "--rpm:"),
     (["cases", "--rpm", "1:2000:1", "--out", "x.jsonl"], "--max-cases:"),
     (["sweep", "--rpm", "1:2000:1", "--out", "x.csv"], "--max-cases:"),
@@ -125,3 +129,20 @@ def test_ctrl_c_exits_130_and_keeps_the_rows(tmp_path):
     rows = [json.loads(line) for line in out.read_text().splitlines()]  # every line whole
     assert len(rows) >= 2 and all("dissipated_J" in r for r in rows)
     assert not (tmp_path / "rows.jsonl.lock").exists()
+
+
+def test_carrier_and_two_size_options_reach_the_configuration(monkeypatch, capsys):
+    seen = {}
+
+    def fake(cfg, **kw):
+        seen["cfg"] = cfg
+        raise KeyboardInterrupt  # stop before anything runs
+
+    monkeypatch.setattr(_simulate, "simulate", fake)
+    rc = cli.main(["simulate", "--carrier", "--carrier-mass", "2.5", "--carrier-stiffness", "1e8",
+                   "--carrier-damping", "600", "--carrier-start", "rest", "--diameter2-mm", "2",
+                   "--mix", "0.3", "--no-progress"])
+    cfg = seen["cfg"]
+    assert rc == 130 and cfg.carrier and cfg.carrier_start == "rest"
+    assert (cfg.carrier_mass, cfg.carrier_stiffness, cfg.carrier_damping) == (2.5, 1e8, 600.0)
+    assert (cfg.diameter2_mm, cfg.mix) == (2.0, 0.3)

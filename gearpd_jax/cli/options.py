@@ -40,6 +40,12 @@ SIM_OPTIONS = [
     ("--settle-window", "settle_window", int,
      "cycles of the excitation the automatic settle tests for stationarity, ≥ 4 (default 24: "
      "one gear revolution under the mesh excitation)"),
+    ("--carrier-mass", "carrier_mass", float, "with --carrier: equivalent mass Me, kg (default: "
+     "the paper's fit at --rpm, Eqs. 10 and Table 5)"),
+    ("--carrier-stiffness", "carrier_stiffness", float, "with --carrier: equivalent stiffness "
+     "Ke, N/m (default: Eq. 12 at --rpm)"),
+    ("--carrier-damping", "carrier_damping", float, "with --carrier: equivalent damping Ce, "
+     "N·s/m (default: Eq. 12 at --rpm)"),
     ("--carrier-start", "carrier_start", str, "with --carrier: periodic (the carrier starts on "
      "its periodic response to the gear's motion, no start-up ringing) or rest (default periodic)"),
     ("--youngs-modulus", "youngs_modulus", float, "particle Young's modulus, Pa (default 206e9)"),
