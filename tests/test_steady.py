@@ -100,7 +100,9 @@ def test_a_settle_too_short_is_flagged_and_auto_settles_it():
     assert short["settle_mode"] == "fixed" and short["settle_s"] == 0.0
     assert short["steady"] is False and short["stationarity"]["cycles"] == 8
     assert any("not stationary" in m for m in msgs)
-    auto = gp.simulate(gp.SimulationConfig(**FAST, duration=0.008), progress=False).summary
+    # 16 cycles: over 8 the halves of a stationary window of this bed differ by more than the
+    # test allows in one seed of four (halves of 4 cycles); over 16, in none of the four
+    auto = gp.simulate(gp.SimulationConfig(**FAST, duration=0.016), progress=False).summary
     assert auto["settle_mode"] == "auto" and not auto["settle_capped"]
     assert auto["settle_check"]["steady"] and auto["settle_s"] >= 0.008
     assert auto["steady"] is True
