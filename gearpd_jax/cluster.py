@@ -87,8 +87,10 @@ def connect(workers=None, scheduler=None, *, client=None, workers_flag: str = "w
                              f"within {CONNECT_TIMEOUT_S} s ({type(err).__name__}: "
                              f"{str(err).splitlines()[0] if str(err) else 'no answer'})") from None
     else:
+        # the scheduler's HTTP server on a free port: a second command's cluster on this
+        # machine does not collide with the first's on 8787
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                               dashboard_address=None, silence_logs=logging.ERROR)
+                               dashboard_address=":0", silence_logs=logging.ERROR)
         client = Client(cluster)
     try:
         yield client
