@@ -9,7 +9,7 @@
 #     bash benchmarks/gpu.sh prepare        # downloads them into .whl/ (git-ignored via .git/info/exclude)
 # On the GPU machine, in the repo root, with .whl carried along:
 #     bash benchmarks/gpu.sh
-# Record the figures in docs/performance.md ("GPU").
+# Record the figures in docs/scale.md ("GPU readiness").
 set -euo pipefail
 cd "$(dirname "$0")/.."
 

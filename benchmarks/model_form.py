@@ -20,7 +20,8 @@ the summary JSON: one row per case (the factor levels, ``rpm``, ``load_class``,
 ``energy_balance_rel_error``, ``fill_capped``) and per (level, speed, load class) a summary row
 with the per-diameter means and s.e., ``best_diameter_mm`` and ``tied_diameters_mm``.
 
-    python benchmarks/model_form.py --levels base,law=table4 --diameters-mm 3:7:1 --seeds 4
+    python benchmarks/model_form.py --levels base,law=table4 --diameters-mm 3:7:1 --seeds 4 \
+        [--workers N | --scheduler ADDRESS]   # the cases on a Dask cluster (docs/scale.md)
     python benchmarks/model_form.py --summary --out benchmarks/results/model_form_2026-12-17
 """
 
@@ -110,15 +111,27 @@ def configs_for(level, diameters, rpm, load_class, seeds):
 
 
 def run(a):
-    import gearpd_jax as gp
-
     levels = [v.strip() for v in a.levels.split(",") if v.strip()]
     for lv in levels:
         if lv not in LEVELS:
             raise SystemExit(f"model_form: error: --levels: unknown level {lv!r}; "
                              f"expected some of {', '.join(LEVELS)}")
     ds = parse_values(a.diameters_mm, "--diameters-mm")
+    from gearpd_jax import cluster
+
+    flags = dict(workers_flag="--workers", scheduler_flag="--scheduler")
+    try:
+        cluster.check_options(a.workers, a.scheduler, **flags)
+    except ValueError as err:
+        raise SystemExit(f"model_form: error: {err}") from None
     os.makedirs(a.out, exist_ok=True)
+    with cluster.connect(a.workers, a.scheduler, **flags) as client:
+        _run_levels(a, levels, ds, client)
+
+
+def _run_levels(a, levels, ds, client):
+    import gearpd_jax as gp
+
     for lv in levels:
         for rpm in parse_values(a.rpm, "--rpm"):
             cfgs = configs_for(lv, ds, rpm, a.load_class, a.seeds)
@@ -126,7 +139,7 @@ def run(a):
             print(f"model_form: {lv} at {rpm:g} rpm: {len(cfgs)} cases", file=sys.stderr, flush=True)
             gp.run_cases(cfgs, out=os.path.join(a.out, f"rows_{lv}.jsonl"), tags=[lv] * len(cfgs),
                          progress=not a.no_progress, target_stderr=a.target_stderr,
-                         max_seeds=a.max_seeds)
+                         max_seeds=a.max_seeds, client=client)
             print(f"model_form: {lv} at {rpm:g} rpm done in {time.perf_counter() - t0:.0f} s",
                   file=sys.stderr, flush=True)
 
@@ -325,6 +338,9 @@ def main(argv=None):
     p.add_argument("--markdown", default=None, help="with --summary: write the tables as Markdown")
     p.add_argument("--plot", default=None, help="with --summary: the figure (PNG), one panel per factor")
     p.add_argument("--no-progress", action="store_true")
+    p.add_argument("--workers", type=int, default=None,
+                   help="run the cases on a local Dask cluster of N worker processes")
+    p.add_argument("--scheduler", default=None, help="or on the Dask cluster at this address")
     a = p.parse_args(argv)
     if a.summary:
         res = summarize(a.out)

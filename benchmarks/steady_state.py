@@ -13,7 +13,7 @@ Prints and writes (``--out``) per diameter the ensemble mean ± s.e. of the diss
 cycle of each way, the settle times, the stationarity flags, the wall time per case, and whether
 ``auto`` and ``shared`` agree with ``long`` within two combined standard errors.
 
-    python benchmarks/steady_state.py --diameters-mm 3,4,5 --seeds 4
+    python benchmarks/steady_state.py --diameters-mm 3,4,5 --seeds 4 [--workers N | --scheduler ADDRESS]
 """
 
 from __future__ import annotations
@@ -52,7 +52,22 @@ def main(argv=None):
     p.add_argument("--long-settle", type=float, default=0.15, help="reference settle, s")
     p.add_argument("--duration", type=float, default=0.1, help="measured window, s")
     p.add_argument("--out", default=f"benchmarks/results/steady_state_shared_{datetime.date.today()}.json")
+    p.add_argument("--workers", type=int, default=None,
+                   help="run the cases on a local Dask cluster of N worker processes")
+    p.add_argument("--scheduler", default=None, help="or on the Dask cluster at this address")
     a = p.parse_args(argv)
+    from gearpd_jax import cluster
+
+    flags = dict(workers_flag="--workers", scheduler_flag="--scheduler")
+    try:
+        cluster.check_options(a.workers, a.scheduler, **flags)
+    except ValueError as err:
+        p.error(str(err))
+    with cluster.connect(a.workers, a.scheduler, **flags) as client:
+        return _run(a, client)
+
+
+def _run(a, client):
     ds = [float(v) for v in a.diameters_mm.split(",")]
     base = dict(load_class=a.load_class, gear_preset=a.preset, duration=a.duration)
     out = {"args": vars(a), "diameters": {}}
@@ -63,11 +78,12 @@ def main(argv=None):
         t0 = time.perf_counter()
         cfg = [gp.SimulationConfig(diameter_mm=d, rpm=a.rpm, seed=s, **base) for s in range(a.seeds)]
         res["long"] = gp.run_cases([c.replace(settle=a.long_settle) for c in cfg],
-                                   out=f"{tmp}/long_{d:g}.jsonl", progress=False)
-        res["auto"] = gp.run_cases(cfg, out=f"{tmp}/auto_{d:g}.jsonl", progress=False)
+                                   out=f"{tmp}/long_{d:g}.jsonl", progress=False, client=client)
+        res["auto"] = gp.run_cases(cfg, out=f"{tmp}/auto_{d:g}.jsonl", progress=False,
+                                   client=client)
         pairs = [c for s in range(a.seeds) for c in (cfg[s].replace(rpm=a.source_rpm), cfg[s])]
         rows = gp.run_cases(pairs, out=f"{tmp}/shared_{d:g}.jsonl", progress=False,
-                            share_settle=True)
+                            share_settle=True, client=client)
         res["source"] = [r for r in rows if r["rpm"] == a.source_rpm]
         res["shared"] = [r for r in rows if r["rpm"] == a.rpm]
         st = {k: _stats(v) for k, v in res.items()}

@@ -193,11 +193,7 @@ def problem_from_args(args, spec):
 
 
 def run(args) -> dict:
-    from gearpd_jax.design.estimators import DEFAULT_STEP_REL
-    from gearpd_jax.design.goals import OBJECTIVES
     from gearpd_jax.design.objective import validate_design
-
-    from ._search import DEFAULT_LEARNING_RATE, bruteforce, search
 
     vary = tuple(v.strip() for v in args.vary.split(",") if v.strip())
     for v in vary:
@@ -218,9 +214,10 @@ def run(args) -> dict:
     flags = dict(workers_flag="--workers", scheduler_flag="--scheduler")
     distributed = cluster.check_options(getattr(args, "workers", None),
                                         getattr(args, "scheduler", None), **flags)
-    if distributed and not args.compare_bruteforce:
-        raise ValueError("--workers: the cluster evaluates the brute-force grid's points "
-                         "(--compare-bruteforce); the search's own stencils run in this process")
+    if distributed and args.estimator not in ("fd", "spsa") and not args.compare_bruteforce:
+        raise ValueError(f"--workers: the cluster runs the fd and spsa estimators' stencils and "
+                         f"the brute-force grid (--compare-bruteforce); --estimator "
+                         f"{args.estimator} runs in this process")
     grid = parse_grid(args.grid_mm, "--grid-mm", "diameter", " mm")
     grid_fill = (None if getattr(args, "grid_fill", None) is None
                  else parse_grid(args.grid_fill, "--grid-fill", "fill"))
@@ -282,10 +279,26 @@ def run(args) -> dict:
             clear_owned(args.out, OPTIMIZE_FILES)
         log_file = os.path.join(args.out, "iterates.jsonl")
     transform = getattr(args, "transform", "box")
+    with cluster.connect(getattr(args, "workers", None), getattr(args, "scheduler", None),
+                         **flags) as client:
+        return _run(args, spec, problem, start, vary, grid, grid_fill, grid_rest, opts, target,
+                    max_seeds, step_rel, rolling, log_file, transform, plot, confirm, client)
+
+
+def _run(args, spec, problem, start, vary, grid, grid_fill, grid_rest, opts, target, max_seeds,
+         step_rel, rolling, log_file, transform, plot, confirm, client):
+    """The checked command: the search (its stencils on ``client`` for fd / spsa), the optional
+    ensemble to the target s.e., the brute-force grid (its points on ``client``), the result."""
+    from gearpd_jax.design.estimators import DEFAULT_STEP_REL
+    from gearpd_jax.design.goals import OBJECTIVES
+
+    from ._search import DEFAULT_LEARNING_RATE, bruteforce, search
+
     t_search = time.perf_counter()
     res = search(spec, start, vary, estimator=args.estimator, steps=args.steps, starts=args.starts,
                  learning_rate=args.learning_rate, log_file=log_file, progress=not args.no_progress,
-                 transform=transform, estimator_options=opts, problem=problem)
+                 transform=transform, estimator_options=opts, problem=problem,
+                 client=client if args.estimator in ("fd", "spsa") else None)
     t_search = time.perf_counter() - t_search
     obj = OBJECTIVES[problem.objective]
     optimum = {"diameter_mm": res.design["diameter"], "fill": res.design["fill"],
@@ -339,11 +352,9 @@ def run(args) -> dict:
                               stderr=ev.stderr_per_cycle_J)
     if args.compare_bruteforce:
         t_bf = time.perf_counter()
-        with cluster.connect(getattr(args, "workers", None), getattr(args, "scheduler", None),
-                             **flags) as client:
-            bf = bruteforce(spec, start, grid, grid_fill, progress=not args.no_progress,
-                            restitutions=grid_rest, target_stderr=target, max_seeds=max_seeds,
-                            client=client, problem=problem)
+        bf = bruteforce(spec, start, grid, grid_fill, progress=not args.no_progress,
+                        restitutions=grid_rest, target_stderr=target, max_seeds=max_seeds,
+                        client=client, problem=problem)
         out["wall_s"]["bruteforce"] = time.perf_counter() - t_bf
         out["bruteforce"] = bf
         best, found = bf["optimum_value"], out["optimum"]["value"]

@@ -129,13 +129,15 @@ def _starts(start: dict, vary, n_starts: int, bounds=None):
 def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd", steps=20,
            learning_rate=None, starts=1, tol_u=0.02, z_stop=1.0, patience=2, log_file=None,
            progress=True, estimator_options=None, transform="box",
-           problem: DesignProblem | None = None) -> SearchResult:
+           problem: DesignProblem | None = None, client=None) -> SearchResult:
     """Optimise ``problem`` (default: the dissipation per cycle at ``spec``'s point, maximised;
     a :class:`gearpd_jax.design.goals.DesignProblem` sets the objective, its sense, the
     operating points, the aggregate and the mass budget's fill bound). ``start``: ``{"diameter":
     mm, "fill", "restitution"[, "friction"]}``; ``vary``: names to optimise (others stay at
     ``start``); ``transform``: ``box`` or ``logistic`` (module docstring); ``learning_rate``:
-    Adam's step in that coordinate (default :data:`DEFAULT_LEARNING_RATE`)."""
+    Adam's step in that coordinate (default :data:`DEFAULT_LEARNING_RATE`); ``client``: a
+    ``distributed.Client`` (:mod:`gearpd_jax.cluster`) on which each iterate's stencil runs, one
+    task per design (``fd`` and ``spsa``; the same iterates as in this process)."""
     problem = problem if problem is not None else DesignProblem(spec)
     bounds, sense = problem.bounds(), problem.sense
     problem.check_design(start)
@@ -151,6 +153,7 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
     names = [n for n in ("diameter", "fill", "restitution", "friction", "rolling_friction")
              if n in start]
     opts = dict(estimator_options or {})
+    on_cluster = {} if client is None else {"client": client}
     log, total_cost, iters = [], 0.0, 0
     best = None  # (value, design, estimate)
     memo: dict = {}
@@ -190,7 +193,7 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
                 else:
                     try:
                         est = estimate_gradient(estimator, problem.spec, x, vary, **opts,
-                                                problem=problem)
+                                                problem=problem, **on_cluster)
                     except ValueError as e:  # e.g. the packing generator cannot place the particles
                         emit({"start": k, "iteration": it, "design": design, "status": f"stopped: {e}"})
                         break

@@ -48,7 +48,7 @@ def client():
     from distributed import Client, LocalCluster
 
     with LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                      dashboard_address=None) as lc, Client(lc) as c:
+                      dashboard_address=":0") as lc, Client(lc) as c:
         yield c
 
 
@@ -90,6 +90,60 @@ def test_bruteforce_grid_on_a_cluster_equals_the_serial_grid(client):
     drop = ("wall_s",)
     assert [{k: v for k, v in r.items() if k not in drop} for r in dist["curve"]] == [
         {k: v for k, v in r.items() if k not in drop} for r in serial["curve"]]
+
+
+def _same_estimate(a, b) -> None:
+    import numpy as np
+
+    assert a.value == b.value and a.value_stderr == b.value_stderr
+    np.testing.assert_array_equal(a.grad, b.grad)
+    np.testing.assert_array_equal(a.stderr, b.stderr)
+    assert (a.settle_s, a.capped, a.n_particles, a.stencil) == (
+        b.settle_s, b.capped, b.n_particles, b.stencil)
+
+
+@pytest.mark.slow  # 35 s (run with -m slow)
+def test_fd_stencils_on_a_cluster_equal_the_serial_stencils(client):
+    """Each design of a stencil over operating points as one task: the serial estimate, bit for
+    bit (damping-effect over two speeds: the batch path, the empty carrier's run on the
+    workers; the one-point path is the search's, below)."""
+    from gearpd_jax.design.estimators import estimate_gradient
+    from gearpd_jax.design.goals import DesignProblem
+    from gearpd_jax.design.objective import DesignSpec
+
+    spec = DesignSpec(rpm=600.0, excitation="sine", seeds=(0, 1), settle=1.5e-3, duration=1e-3,
+                      config={"hole_depth_mm": 10.0, "hole_diameter_mm": 10.0,
+                              "sine_accel": 1000.0})
+    x, vary = (4.0, 0.5, 0.7), ("restitution",)
+    prob = DesignProblem(spec, "damping-effect", ((600.0, 4), (900.0, 4)))
+    serial = estimate_gradient("fd", prob.spec, x, vary, problem=prob)
+    dist = estimate_gradient("fd", prob.spec, x, vary, problem=prob, client=client)
+    _same_estimate(dist, serial)
+    assert dist.summary == serial.summary  # per-point values and stationarity too
+    assert len(dist.summary["points"]) == 2
+    with pytest.raises(ValueError, match="^client: the 'forward' estimator runs in this process"):
+        estimate_gradient("forward", spec, x, ("diameter",), client=client)
+
+
+def test_auto_settle_pilot_runs_as_a_task_and_the_search_is_the_serial_search(client):
+    """The one-point dissipation with ``settle="auto"``: the pilot runs on a worker and gives the
+    serial settle, each design and seed of a stencil is one task, and a two-iterate search on the
+    cluster takes the serial search's iterates (values, gradients, s.e., settle)."""
+    from gearpd_jax.design.objective import DesignSpec
+    from optimize._search import search
+
+    spec = DesignSpec(rpm=600.0, excitation="sine", seeds=(0, 1), settle="auto", duration=1e-3,
+                      config={"hole_depth_mm": 10.0, "hole_diameter_mm": 10.0,
+                              "sine_accel": 1000.0, "settle_max": 0.004})
+    start = {"diameter": 4.0, "fill": 0.5, "restitution": 0.7}
+    kw = dict(steps=2, learning_rate=0.3, progress=False)
+    serial = search(spec, start, ("restitution",), **kw)
+    dist = search(spec, start, ("restitution",), client=client, **kw)
+    keep = ("design", "objective", "gradient", "stderr", "cost", "settle_s", "stencil")
+    assert [{k: r.get(k) for k in keep} for r in dist.log] == [
+        {k: r.get(k) for k in keep} for r in serial.log]
+    assert (dist.design, dist.value, dist.stderr) == (serial.design, serial.value, serial.stderr)
+    assert serial.log[0]["settle_s"] > 0
 
 
 @pytest.mark.slow  # 35 s (run with -m slow)
@@ -148,3 +202,67 @@ def test_without_dask_the_options_say_how_to_get_it(monkeypatch):
     with pytest.raises(ValueError, match=r"^--workers: needs dask.distributed.*\[cluster\]"):
         cluster.check_options(workers=2, workers_flag="--workers")
     assert cluster.check_options() is False  # the serial path needs nothing
+
+
+def _slurm_example():
+    import importlib.util
+    import pathlib
+
+    path = pathlib.Path(__file__).parents[1] / "docs" / "examples" / "slurm_cluster.py"
+    spec = importlib.util.spec_from_file_location("slurm_cluster", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_slurm_example_writes_the_job_script_it_is_asked_for(capsys):
+    """docs/examples/slurm_cluster.py --dry-run: one job of N single-threaded workers with the
+    partition, account, memory, wall time, environment and shared cache asked for."""
+    ex = _slurm_example()
+    assert ex.main(["--dry-run", "--jobs", "3", "--processes", "4", "--memory", "8GB",
+                    "--walltime", "00:30:00", "--partition", "compute", "--account", "dem",
+                    "--prologue", "source /opt/venv/bin/activate",
+                    "--cache-dir", "/shared/xla"]) == 0
+    script = capsys.readouterr().out
+    for line in ("#SBATCH -p compute", "#SBATCH -A dem", "#SBATCH --cpus-per-task=4",
+                 "#SBATCH --mem=8G", "#SBATCH -t 00:30:00", "source /opt/venv/bin/activate",
+                 "export GEARPD_CACHE_DIR=/shared/xla"):
+        assert line in script.splitlines(), line
+    worker = next(ln for ln in script.splitlines() if "dask_worker" in ln)
+    assert "--nthreads 1" in worker and "--nworkers 4" in worker
+    for argv, msg in ((["--jobs", "0", "--", "cases"], "--jobs: expected a positive integer"),
+                      (["--", "simulate"], "command: expected `-- cases|sweep|optimize"),
+                      (["--", "cases", "--workers", "2"], "command: leave out --workers")):
+        with pytest.raises(SystemExit):
+            ex.main(argv)
+        assert msg in capsys.readouterr().err
+
+
+@pytest.mark.slow  # 40 s (run with -m slow)
+def test_slurm_example_runs_cases_on_workers_the_queue_started(tmp_path, monkeypatch):
+    """The example end to end on a stand-in queue: ``sbatch`` runs the job script in the
+    background, ``scancel`` ends it; the cases run on those workers and the rows are the serial
+    run's."""
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    # the queue keeps its own copy of the script (dask-jobqueue deletes its file on return)
+    (bin_dir / "sbatch").write_text(
+        f"#!/usr/bin/env bash\njob={tmp_path}/job.$$.sh\ncp \"$1\" \"$job\"\n"
+        "setsid bash \"$job\" > \"$job.log\" 2>&1 < /dev/null &\n"
+        "echo \"Submitted batch job $!\"\n")
+    (bin_dir / "scancel").write_text("#!/usr/bin/env bash\nkill -TERM -- -\"$1\" 2>/dev/null || true\n")
+    for f in ("sbatch", "scancel"):
+        (bin_dir / f).chmod(0o755)
+    monkeypatch.setenv("PATH", f"{bin_dir}{os.pathsep}{os.environ['PATH']}")
+    out = tmp_path / "rows.jsonl"
+    grid = ["--diameters-mm", "5", "--seeds", "2", "--excitation", "sine", "--sine-freq", "1000",
+            "--sine-accel", "500", "--hole-depth-mm", "10", "--settle", "0.002",
+            "--duration", "0.002", "--no-progress"]
+    ex = _slurm_example()
+    assert ex.main(["--jobs", "1", "--processes", "2", "--memory", "4GB", "--wait-s", "120",
+                    "--", "cases", *grid, "--out", str(out)]) == 0
+    rows = read_cases(out)
+    cfgs = [_BASE.replace(seed=s) for s in (0, 1)]
+    serial = run_cases(cfgs, progress=False)
+    assert sorted(_physics(r) for r in rows) == sorted(_physics(r) for r in serial)
+

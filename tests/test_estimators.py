@@ -102,7 +102,7 @@ def _fake_stencil(monkeypatch, fn, seeds=(0.0, 1.0, 2.0)):
     design, so it cancels in paired differences); per-cycle scaling = identity."""
     calls = []
 
-    def stencil(self, designs):
+    def stencil(self, designs, client=None):
         calls.append(list(designs))
         v = np.asarray([[fn(d) + 1e-3 * s for s in seeds] for d in designs])
         # settle_s: what the estimate reports as its settle

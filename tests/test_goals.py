@@ -137,7 +137,7 @@ def test_mass_budget_bounds_the_fill_and_is_reported():
 
     calls = []
 
-    def fake_stencil(self, designs):
+    def fake_stencil(self, designs, client=None):
         calls.append(designs)
         v = np.asarray([[d[1], d[1] + 1e-3] for d in designs])  # rises with the fill
         return G.StencilValues(v[None], v, None, 0.0, (False,) * len(designs),

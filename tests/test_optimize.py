@@ -476,3 +476,38 @@ def test_an_optimum_that_is_not_steady_is_flagged_on_stderr(capsys):
     pts[0]["steady"] = True
     print_result(out, as_json=True)
     assert "not stationary" not in capsys.readouterr().err
+
+
+def test_cli_workers_reach_the_search_stencils(monkeypatch, capsys):
+    """``--workers N`` runs fd / spsa stencils on the cluster: the search's estimator gets the
+    connected client; an estimator that runs in one process is refused with it, naming the
+    option, unless the cluster has the brute-force grid to run."""
+    import contextlib
+
+    from gearpd_jax import cluster
+
+    seen, made = [], []
+
+    @contextlib.contextmanager
+    def fake_connect(workers=None, scheduler=None, **kw):
+        made.append(workers)
+        yield "the-client" if workers else None
+
+    def spy(name, spec, x, vary, problem=None, **opts):
+        seen.append(opts.get("client"))
+        return _corner_estimate(name, spec, x, vary)
+
+    monkeypatch.setattr(cluster, "connect", fake_connect)
+    monkeypatch.setattr(search_mod, "estimate_gradient", spy)
+    monkeypatch.setattr(search_mod, "evaluate_design", _fake_eval)
+    base = ["--excitation", "sine", "--seeds", "2", "--no-progress", "--vary", "diameter", "--json",
+            "--steps", "1"]
+    assert optimize_main(base + ["--workers", "2"]) == 0
+    assert seen == ["the-client"] and made == [2]
+    assert optimize_main(base) == 0 and seen[-1] is None
+    capsys.readouterr()
+    assert optimize_main(base + ["--workers", "2", "--estimator", "forward"]) == 2
+    err = capsys.readouterr().err
+    assert "--workers: the cluster runs the fd and spsa estimators' stencils" in err
+    assert len(seen) == 2  # refused before any run
+

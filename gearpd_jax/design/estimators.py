@@ -213,7 +213,7 @@ def _side(x, h, name, bounds=None):
                      f"on both sides of {x}")
 
 
-def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL, problem=None):
+def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL, problem=None, client=None):
     problem = problem if problem is not None else DesignProblem(spec)
     bounds = problem.bounds()
     x = _design_tuple(x)
@@ -233,7 +233,7 @@ def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL, problem=None):
             else:
                 idx.append(None)
         plan.append((h, kind, idx[0], idx[1]))
-    sv = problem.stencil(designs)
+    sv = problem.stencil(designs, client=client)
     tot = sv.samples
     g, se, per_seed = [], [], []
     for h, kind, ip, im in plan:
@@ -251,7 +251,8 @@ def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL, problem=None):
                             sv.n_particles[0])
 
 
-def _spsa(spec, x, vary, c_rel=DEFAULT_STEP_REL, directions=4, seed=0, problem=None):
+def _spsa(spec, x, vary, c_rel=DEFAULT_STEP_REL, directions=4, seed=0, problem=None,
+          client=None):
     problem = problem if problem is not None else DesignProblem(spec)
     bounds = problem.bounds()
     x = _design_tuple(x)
@@ -271,7 +272,7 @@ def _spsa(spec, x, vary, c_rel=DEFAULT_STEP_REL, directions=4, seed=0, problem=N
             for i, v in enumerate(vary):
                 d[INDEX[v]] = x[INDEX[v]] + sgn * c_rel * scale[i] * dlt[i]
             designs.append(tuple(d))
-    sv = problem.stencil(designs)
+    sv = problem.stencil(designs, client=client)
     seeds_tot = sv.samples
     tot = seeds_tot.mean(axis=1)  # ensemble means, common packings
     samples = []
@@ -373,11 +374,17 @@ def estimate_gradient(name: str, spec: DesignSpec, x, vary=("diameter",), **opti
             :class:`gearpd_jax.design.goals.DesignProblem` (objective, operating points,
             aggregate, mass budget) whose per-seed values they difference (default: the
             dissipation at ``spec``'s point); the others differentiate that dissipation only.
+            ``fd`` and ``spsa`` take ``client``: a ``distributed.Client`` on which each design
+            of the stencil runs as one task (:meth:`DesignProblem.stencil`; the same estimate).
     """
     if name not in ESTIMATORS:
         raise ValueError(f"estimator: unknown estimator {name!r}; expected one of {ESTIMATORS}")
     vary = tuple(vary)
     _check_vary(vary, x)
+    if options.get("client") is not None and name not in ("fd", "spsa"):
+        raise ValueError(f"client: the {name!r} estimator runs in this process; fd and spsa "
+                         "evaluate their stencils on a cluster")
+    options = {k: v for k, v in options.items() if not (k == "client" and v is None)}
     problem = options.get("problem")
     if problem is not None and name not in ("fd", "spsa"):
         if not problem.plain:

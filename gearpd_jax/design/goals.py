@@ -16,10 +16,11 @@ settle, window, hole, model) plus
   - ``specific-dissipation`` — ``dissipation`` per gram of particles over all holes,
     J per mesh cycle per g (maximised).
 
-  The carrier's natural period is 0.1–0.2 s and its damping ratio ~1e-3 (Eqs. 9–12): the empty
-  carrier starts at rest, rings and does not decay within any DEM window, so De compares the two
-  runs over the same window from the same start; it is meaningful as a comparison of designs at
-  equal settle and window, and it needs windows of several carrier periods to rank them.
+  The carrier's natural period is 0.1–0.2 s and its damping ratio ~1e-3 (Eqs. 9–12): started
+  at rest it would ring for tens of seconds, so both runs start on the empty carrier's periodic
+  orbit (``carrier_start = "periodic"``, :func:`gearpd_jax.dem.carrier.periodic_start`) and De
+  compares them over the same window; the particle-loaded carrier still drifts slowly from that
+  orbit, so De ranks designs at equal settle and window, and its stationarity is checked.
 
 * ``points`` — operating points ``(rpm, load_class)``; several points are one compiled batch
   (:func:`gearpd_jax.design.batch.evaluate_speeds`: one program for points × seeds × holes, with
@@ -232,28 +233,76 @@ class DesignProblem:
                                      "over the window (∫a_e² dt = 0); De is undefined")
         return 1.0 - np.asarray(a2, float) / a2_empty
 
-    def stencil(self, designs) -> StencilValues:
+    def stencil(self, designs, client=None) -> StencilValues:
         """Per-seed objective values of ``designs`` ``[(d_mm, fill, e[, mu]), …]`` (the first is
-        the centre) at every operating point, common packings (one slot set)."""
+        the centre) at every operating point, common packings (one slot set).
+
+        ``client``: a ``distributed.Client`` (:mod:`gearpd_jax.cluster`) that runs each design
+        as one task: the same values as in this process (``"auto"`` settles are resolved first,
+        by the same pilots, as tasks; each task then builds the stencil's common slot set and
+        packings itself; a tripped health flag re-runs the whole stencil with the documented
+        settings, as here)."""
         designs = [tuple(float(v) for v in x) for x in designs]
+        if client is not None:
+            return self._cluster_stencil(designs, client)
         if self.plain:
             return self._plain_stencil(designs)
         return self._batch_stencil(designs)
 
+    # -- the one-point dissipation path -------------------------------------------------------
+    def _plain_design(self, prep, x, tot) -> tuple:
+        """(values (S,), capped, count) of design ``x`` from its per-seed totals."""
+        n_eff, _, capped = counts(prep, x[0], x[1])
+        vals = self._values(np.asarray(per_cycle(prep, np.asarray(tot))), None, None, None,
+                            self.added_mass_g(x[0], n_eff))
+        return vals, capped, n_eff
+
+    def _plain_values(self, rows, steady, settle_s) -> StencilValues:
+        per_point = np.stack([r[0] for r in rows])[None]
+        return StencilValues(per_point, per_point[0], None, float(settle_s),
+                             tuple(r[1] for r in rows), tuple(r[2] for r in rows), (steady,))
+
     def _plain_stencil(self, designs) -> StencilValues:
         win: list = []
         prep, tots = run_stencil(self.spec, designs, what="finite-difference stencil", windows=win)
-        vals, caps, ns = [], [], []
-        for x, tot in zip(designs, tots):
-            n_eff, _, capped = counts(prep, x[0], x[1])
-            vals.append(self._values(np.asarray(per_cycle(prep, np.asarray(tot))), None, None,
-                                     None, self.added_mass_g(x[0], n_eff)))
-            caps.append(capped)
-            ns.append(n_eff)
-        per_point = np.stack(vals)[None]
-        steady = (window_stationarity(prep, win[0]).steady,) if win else (None,)
-        return StencilValues(per_point, per_point[0], None, float(prep.settle_s), tuple(caps),
-                             tuple(ns), steady)
+        rows = [self._plain_design(prep, x, tot) for x, tot in zip(designs, tots)]
+        steady = window_stationarity(prep, win[0]).steady if win else None
+        return self._plain_values(rows, steady, prep.settle_s)
+
+    # -- the batch over operating points ------------------------------------------------------
+    def _batch_design(self, batch, x, ev, a2e) -> tuple:
+        """(values (Q, S), carrier ∫a² dt (Q, S), capped, count) of design ``x``."""
+        q_n, s_n = len(self.points), len(self.spec.seeds)
+        vals, a2_all = np.empty((q_n, s_n)), np.zeros((q_n, s_n))
+        mass = self.added_mass_g(x[0], ev.n_particles)
+        for q in range(q_n):
+            a2 = ev.carrier_a2_per_seed[q] if ev.carrier_a2_per_seed is not None else None
+            if a2 is not None:
+                a2_all[q] = a2
+            per_cycle_J = ev.per_seed_J[q] * (batch.preps[q].mesh_period
+                                              / batch.preps[q].measured_time)
+            vals[q] = self._values(per_cycle_J, a2, ev.measured_s, a2e[q], mass)
+        return vals, a2_all, ev.capped, ev.n_particles
+
+    def _batch_steady(self, ev) -> tuple:
+        """The centre's window stationarity per point (a carrier objective: and the carrier's)."""
+        steady = tuple(None if ev.window is None else w.steady for w in ev.window or ())
+        if OBJECTIVES[self.objective].carrier and ev.carrier_window is not None and steady:
+            # a carrier objective counts only when the carrier's vibration is steady as well
+            steady = tuple(_both(d, c.steady) for d, c in zip(steady, ev.carrier_window))
+        return steady or (None,) * len(self.points)
+
+    def _batch_values(self, rows, steady, settle_s, measured_s, a2e) -> StencilValues:
+        per_point = np.stack([r[0] for r in rows], axis=1)  # (Q, P, S)
+        a2_all = np.stack([r[1] for r in rows], axis=1)
+        samples, active = self._aggregate(per_point, a2_all, a2e, measured_s)
+        return StencilValues(per_point, samples, active, float(settle_s),
+                             tuple(r[2] for r in rows), tuple(r[3] for r in rows), steady)
+
+    def _empty_a2_for(self, batch) -> list:
+        if OBJECTIVES[self.objective].carrier:
+            return self._empty_a2(batch)
+        return [None] * len(self.points)
 
     def _batch_stencil(self, designs) -> StencilValues:
         from gearpd_jax.design.batch import evaluate_speeds, prepare_speeds, speed_settings
@@ -271,30 +320,77 @@ class DesignProblem:
                 if attempt:
                     raise
                 # the documented re-run (objective.rerun_settings): more head-room, half cadence
-                settings = dict(settings, rebuild_every=rerun_cadence(settings["rebuild_every"]))
-                extra = RERUN_EXTRA_CAPACITY
+                settings, extra = _rerun_batch_settings(settings)
                 continue
             break
-        a2e = self._empty_a2(batch) if OBJECTIVES[self.objective].carrier else [None] * len(self.points)
-        per_point = np.empty((len(self.points), len(designs), len(self.spec.seeds)))
-        a2_all = np.zeros_like(per_point)
-        for p, (x, ev) in enumerate(zip(designs, evs)):
-            mass = self.added_mass_g(x[0], ev.n_particles)
-            for q in range(len(self.points)):
-                a2 = ev.carrier_a2_per_seed[q] if ev.carrier_a2_per_seed is not None else None
-                if a2 is not None:
-                    a2_all[q, p] = a2
-                per_cycle_J = ev.per_seed_J[q] * (batch.preps[q].mesh_period
-                                                  / batch.preps[q].measured_time)
-                per_point[q, p] = self._values(per_cycle_J, a2, ev.measured_s, a2e[q], mass)
-        samples, active = self._aggregate(per_point, a2_all, a2e, evs[0].measured_s)
-        steady = tuple(None if evs[0].window is None else w.steady for w in evs[0].window or ())
-        if OBJECTIVES[self.objective].carrier and evs[0].carrier_window is not None and steady:
-            # a carrier objective counts only when the carrier's vibration is steady as well
-            steady = tuple(_both(d, c.steady) for d, c in zip(steady, evs[0].carrier_window))
-        return StencilValues(per_point, samples, active, float(evs[0].settle_s),
-                             tuple(ev.capped for ev in evs), tuple(ev.n_particles for ev in evs),
-                             steady or (None,) * len(self.points))
+        a2e = self._empty_a2_for(batch)
+        rows = [self._batch_design(batch, x, ev, a2e) for x, ev in zip(designs, evs)]
+        return self._batch_values(rows, self._batch_steady(evs[0]), evs[0].settle_s,
+                                  evs[0].measured_s, a2e)
+
+    # -- on a cluster -------------------------------------------------------------------------
+    def _cluster_plain(self, designs, client, x64: bool) -> StencilValues:
+        """One task per design and seed; the seeds' values in the ensemble's order."""
+        from gearpd_jax import cluster
+        from gearpd_jax.design.objective import block_stationarity, check_bad
+
+        items = [(j, s) for j in range(len(designs)) for s in range(len(self.spec.seeds))]
+        for rerun in (False, True):
+            done = cluster.as_completed(client, _plain_task, items, problem=self,
+                                        designs=designs, rerun=rerun, x64=x64)
+            outs = {items[i]: r for i, r in done}
+            try:
+                check_bad(np.concatenate([np.ravel(outs[k]["bad"]) for k in items]),
+                          "finite-difference stencil")
+            except FloatingPointError:
+                if rerun:
+                    raise
+                continue
+            break
+        seeds = range(len(self.spec.seeds))
+        rows = []
+        for j in range(len(designs)):
+            first = outs[(j, 0)]["row"]
+            rows.append((np.concatenate([outs[(j, s)]["row"][0] for s in seeds]),) + first[1:])
+        centre = [outs[(0, s)]["window"] for s in seeds]
+        steady = None
+        if centre[0] is not None:
+            steady = block_stationarity(np.concatenate(centre), *outs[(0, 0)]["clock"]).steady
+        return self._plain_values(rows, steady, outs[(0, 0)]["settle_s"])
+
+    def _cluster_stencil(self, designs, client) -> StencilValues:
+        import jax
+
+        from gearpd_jax import cluster
+        from gearpd_jax.design.batch import _spec_at, speed_settings
+
+        x64 = bool(jax.config.read("jax_enable_x64"))
+        spec = self.spec
+        n = len(designs)
+        if isinstance(spec.settle, str):  # "auto": the pilots first, as tasks (one per point)
+            specs = [spec] if self.plain else [_spec_at(spec, p) for p in self.points]
+            settles = dict(cluster.as_completed(client, _pilot_task, specs, design=designs[0],
+                                                x64=x64))
+            spec = dataclasses.replace(spec, settle=max(settles.values()))
+        problem = dataclasses.replace(self, spec=spec)
+        if self.plain:
+            return problem._cluster_plain(designs, client, x64)
+        settings = speed_settings(spec, self.points, designs[0])  # the settle is fixed: no pilot
+        extra = 4
+        for attempt in (0, 1):
+            outs = dict(cluster.as_completed(client, _batch_task, range(n), problem=problem,
+                                             designs=designs, settings=settings, extra=extra,
+                                             x64=x64))
+            failed = [outs[j]["error"] for j in range(n) if "error" in outs[j]]
+            if failed:
+                if attempt:
+                    raise FloatingPointError(failed[0])
+                settings, extra = _rerun_batch_settings(settings)
+                continue
+            break
+        c = outs[0]
+        return problem._batch_values([outs[j]["row"] for j in range(n)], c["steady"],
+                                     c["settle_s"], c["measured_s"], c["a2e"])
 
     def _empty_a2(self, batch) -> list:
         """∫a_e² dt of the carrier without particles over each point's window (Eq. 17)."""
@@ -359,3 +455,91 @@ class DesignProblem:
 
 
 __all__ = ["AGGREGATES", "OBJECTIVES", "DesignProblem", "Objective", "StencilValues"]
+
+
+def _rerun_batch_settings(settings: dict) -> tuple[dict, int]:
+    """The batch's documented re-run (objective.rerun_settings): more head-room, half cadence."""
+    return (dict(settings, rebuild_every=rerun_cadence(settings["rebuild_every"])),
+            RERUN_EXTRA_CAPACITY)
+
+
+# A worker keeps the preparation of the stencil it last ran: the tasks of one stencil that land
+# on one worker build its slot set, packings and compiled program once.
+_WORKER_PREP: dict = {}
+
+
+def _worker_prepared(key, make):
+    if key not in _WORKER_PREP:
+        _WORKER_PREP.clear()
+        _WORKER_PREP[key] = make()
+    return _WORKER_PREP[key]
+
+
+def _pilot_task(spec: DesignSpec, *, design, x64: bool) -> float:
+    """A cluster task: the settle ``"auto"`` stands for at ``design`` (:func:`pilot_settle`)."""
+    from gearpd_jax.cluster import worker_setup
+    from gearpd_jax.design.objective import pilot_settle
+
+    worker_setup(x64)
+    return pilot_settle(spec, design)
+
+
+def _plain_task(item, *, problem: DesignProblem, designs, rerun: bool, x64: bool) -> dict:
+    """A cluster task: seed ``s`` of design ``j`` (``item = (j, s)``) of a one-point stencil, on
+    the stencil's common preparation (every seed's packing built, the slot set and pair-list
+    template of the whole ensemble; ``rerun``: with
+    :func:`~gearpd_jax.design.objective.rerun_settings`, as ``run_stencil``'s second attempt);
+    its health flags go back to the client, which checks the whole stencil."""
+    import jax.numpy as jnp
+
+    from gearpd_jax.cluster import worker_setup
+    from gearpd_jax.design.objective import (
+        jitted_ensemble,
+        prepare,
+        rerun_settings,
+        window_clock,
+    )
+
+    worker_setup(x64)
+    j, s = item
+
+    def make():
+        prep = prepare(problem.spec, designs)
+        if rerun:
+            prep = prepare(problem.spec, designs, n_slots=prep.model.n, **rerun_settings(prep))
+        return prep
+
+    prep = _worker_prepared(("plain", repr(problem), tuple(designs), rerun), make)
+    one = prep._replace(pos=prep.pos[s:s + 1])  # the ensemble of this seed alone
+    out = jitted_ensemble(one)(one, jnp.asarray(designs[j], float))
+    return {"bad": np.asarray(out[1]),
+            "row": problem._plain_design(prep, designs[j], np.asarray(out[0])),
+            "window": np.asarray(out[2]) if j == 0 and len(out) > 2 else None,
+            "clock": window_clock(prep), "settle_s": float(prep.settle_s)}
+
+
+def _batch_task(j: int, *, problem: DesignProblem, designs, settings: dict, extra: int,
+                x64: bool) -> dict:
+    """A cluster task: design ``j`` of a stencil over operating points, on the stencil's common
+    batch preparation; a tripped health flag comes back as ``{"error": message}``."""
+    from gearpd_jax.cluster import worker_setup
+    from gearpd_jax.design.batch import evaluate_speeds, prepare_speeds
+
+    worker_setup(x64)
+    spec, points = problem.spec, problem.points
+
+    def make():
+        batch = prepare_speeds(spec, points, designs, settings=settings, extra_capacity=extra)
+        return batch, problem._empty_a2_for(batch)
+
+    batch, a2e = _worker_prepared(("batch", repr(problem), tuple(designs), repr(settings), extra),
+                                  make)
+    x = designs[j]
+    try:
+        ev = evaluate_speeds(spec, points, *x[:4], batch=batch, devices=1,
+                             rolling_friction=x[4] if len(x) > 4 else None)
+    except FloatingPointError as e:
+        return {"error": str(e)}
+    return {"row": problem._batch_design(batch, x, ev, a2e), "steady": problem._batch_steady(ev),
+            "settle_s": float(ev.settle_s), "measured_s": float(ev.measured_s), "a2e": a2e}
+

@@ -529,13 +529,24 @@ def window_stationarity(prep: Prepared, per_block, unit: str = "J"):
     another cumulative quantity in ``unit``, such as the carrier's ∫a² dt), seeds averaged,
     cut into the excitation's cycles (``prep.cycle_s``); the gravity swing is removed from
     windows of a revolution or more (full frame). Returns a :class:`gearpd_jax.steady.Stationarity`."""
+    return block_stationarity(per_block, *window_clock(prep), unit=unit)
+
+
+def window_clock(prep: Prepared) -> tuple[float, float, float | None]:
+    """What the window's stationarity test needs of a preparation: the block's duration (s),
+    the excitation's cycle (s) and the gravity swing's period in cycles."""
+    m = prep.model
+    return m.rebuild_every * float(m.dt), float(prep.cycle_s), prep.revolution_cycles
+
+
+def block_stationarity(per_block, block_s: float, cycle_s: float,
+                       revolution_cycles: float | None, unit: str = "J"):
+    """:func:`window_stationarity` from the window's clock (:func:`window_clock`)."""
     cum = np.asarray(per_block, float)
     cum = cum.mean(axis=0) if cum.ndim == 2 else cum
-    m = prep.model
-    step = m.rebuild_every * float(m.dt)
-    t = step * np.arange(1, cum.shape[-1] + 1)
-    cycle = prep.cycle_s if math.isfinite(prep.cycle_s) and prep.cycle_s > 0 else step
-    return stationarity(per_cycle_series(t, cum, 0.0, cycle), period=prep.revolution_cycles,
+    t = block_s * np.arange(1, cum.shape[-1] + 1)
+    cycle = cycle_s if math.isfinite(cycle_s) and cycle_s > 0 else block_s
+    return stationarity(per_cycle_series(t, cum, 0.0, cycle), period=revolution_cycles,
                         unit=unit)
 
 
