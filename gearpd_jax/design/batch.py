@@ -183,6 +183,9 @@ def prepare_speeds(spec: DesignSpec, rpms, designs, n_slots: int | None = None,
 
 # -- the compiled batch ------------------------------------------------------------------------
 
+#: The unit of the carrier's cumulative ∫ a_hole² dt in its stationarity test.
+CARRIER_UNIT = "(m/s²)²·s"
+
 TRACES = {"count": 0}  # incremented each time the batch program is traced (tests: one compile)
 
 
@@ -282,7 +285,10 @@ class SpeedEvaluation:
     the carrier's ∫ a_hole² dt over the window, (m/s²)²·s, averaged over the holes (zeros
     without the carrier); ``measured_s``: the window the blocks stand for, s;
     ``carrier_window``: with the carrier and without a gradient, each speed's stationarity test
-    of the carrier's ∫ a_hole² dt per cycle (Eq. 17 counts only when it is steady too)."""
+    of the carrier's ∫ a_hole² dt per cycle (Eq. 17 counts only when it is steady too);
+    ``window_per_seed`` and ``carrier_window_per_seed`` (R, S, B): the per-seed cumulative
+    series those tests read (dissipation summed, ∫a² averaged over the holes), so that an
+    ensemble run in parts can be tested whole."""
 
     rpms: np.ndarray
     design: tuple
@@ -308,6 +314,8 @@ class SpeedEvaluation:
     carrier_a2_per_seed: np.ndarray | None = None
     measured_s: float = math.nan
     carrier_window: list | None = None
+    window_per_seed: np.ndarray | None = None
+    carrier_window_per_seed: np.ndarray | None = None
 
     def evaluation(self, k: int) -> Evaluation:
         """The :class:`Evaluation` of speed ``k`` (as :func:`evaluate_design` returns it)."""
@@ -406,17 +414,17 @@ def evaluate_speeds(spec: DesignSpec, rpms, diameter_mm, fill, restitution, fric
         gp = gs.mean(axis=1) * scale[:, None]
         gse = _se(gs, 1) * scale[:, None]
     n_eff, n_req, capped = counts(prep, x[0], x[1])
-    steady = carrier_steady = None
+    steady = carrier_steady = win_seed = cw = None
     if grad is None:  # the window's stationarity per speed (the seeds' mean series)
-        win = win.reshape(r_n, s_n, h_n, -1).sum(axis=2)
-        steady = [window_stationarity(p, w) for p, w in zip(batch.preps, win)]
+        win_seed = win.reshape(r_n, s_n, h_n, -1).sum(axis=2)
+        steady = [window_stationarity(p, w) for p, w in zip(batch.preps, win_seed)]
         if prep.model.carrier is not None:
             cw = a2_win.reshape(r_n, s_n, h_n, -1).mean(axis=2)
-            carrier_steady = [window_stationarity(p, w, unit="(m/s²)²·s")
+            carrier_steady = [window_stationarity(p, w, unit=CARRIER_UNIT)
                               for p, w in zip(batch.preps, cw)]
     rpms_out = np.asarray([point_of(r)[0] for r in batch.rpms])
     return SpeedEvaluation(rpms_out, x, mean * scale, _se(per_seed, 1) * scale, mean,
                            per_seed, gp, gse, vary, n_eff, n_req, capped, prep.model.n,
                            float(prep.model.dt), prep.model.rebuild_every, wall, b, n_dev, ch,
                            prep.settle_s, steady, a2.reshape(r_n, s_n, h_n).mean(axis=2),
-                           float(prep.measured_time), carrier_steady)
+                           float(prep.measured_time), carrier_steady, win_seed, cw)

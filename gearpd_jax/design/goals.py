@@ -272,7 +272,7 @@ class DesignProblem:
     # -- the batch over operating points ------------------------------------------------------
     def _batch_design(self, batch, x, ev, a2e) -> tuple:
         """(values (Q, S), carrier ∫a² dt (Q, S), capped, count) of design ``x``."""
-        q_n, s_n = len(self.points), len(self.spec.seeds)
+        q_n, s_n = np.shape(ev.per_seed_J)  # the seeds this evaluation ran
         vals, a2_all = np.empty((q_n, s_n)), np.zeros((q_n, s_n))
         mass = self.added_mass_g(x[0], ev.n_particles)
         for q in range(q_n):
@@ -358,15 +358,53 @@ class DesignProblem:
             steady = block_stationarity(np.concatenate(centre), *outs[(0, 0)]["clock"]).steady
         return self._plain_values(rows, steady, outs[(0, 0)]["settle_s"])
 
+    def _cluster_batch(self, designs, client, x64: bool) -> StencilValues:
+        """One task per design and seed of a stencil over operating points; the seeds' values
+        in the ensemble's order, each point's stationarity tested on the whole ensemble."""
+        from gearpd_jax import cluster
+        from gearpd_jax.design.batch import CARRIER_UNIT, speed_settings
+        from gearpd_jax.design.objective import block_stationarity
+
+        settings = speed_settings(self.spec, self.points, designs[0])  # a fixed settle: no pilot
+        extra = 4
+        items = [(j, s) for j in range(len(designs)) for s in range(len(self.spec.seeds))]
+        for attempt in (0, 1):
+            done = cluster.as_completed(client, _batch_task, items, problem=self,
+                                        designs=designs, settings=settings, extra=extra, x64=x64)
+            outs = {items[i]: r for i, r in done}
+            failed = [outs[k]["error"] for k in items if "error" in outs[k]]
+            if failed:
+                if attempt:
+                    raise FloatingPointError(failed[0])
+                settings, extra = _rerun_batch_settings(settings)
+                continue
+            break
+        seeds = range(len(self.spec.seeds))
+        rows = []
+        for j in range(len(designs)):
+            parts = [outs[(j, s)]["row"] for s in seeds]
+            rows.append((np.concatenate([p[0] for p in parts], axis=1),
+                         np.concatenate([p[1] for p in parts], axis=1)) + parts[0][2:])
+        c = outs[(0, 0)]
+        steady: tuple = (None,) * len(self.points)
+        if c["window"] is not None:
+            win = np.concatenate([outs[(0, s)]["window"] for s in seeds], axis=1)  # (Q, S, B)
+            steady = tuple(block_stationarity(w, *clk).steady
+                           for w, clk in zip(win, c["clocks"]))
+            if OBJECTIVES[self.objective].carrier and c["carrier_window"] is not None:
+                cw = np.concatenate([outs[(0, s)]["carrier_window"] for s in seeds], axis=1)
+                steady = tuple(_both(d, block_stationarity(w, *clk, unit=CARRIER_UNIT).steady)
+                               for d, w, clk in zip(steady, cw, c["clocks"]))
+        return self._batch_values(rows, steady, c["settle_s"], c["measured_s"], c["a2e"])
+
     def _cluster_stencil(self, designs, client) -> StencilValues:
         import jax
 
         from gearpd_jax import cluster
-        from gearpd_jax.design.batch import _spec_at, speed_settings
+        from gearpd_jax.design.batch import _spec_at
 
         x64 = bool(jax.config.read("jax_enable_x64"))
         spec = self.spec
-        n = len(designs)
         if isinstance(spec.settle, str):  # "auto": the pilots first, as tasks (one per point)
             specs = [spec] if self.plain else [_spec_at(spec, p) for p in self.points]
             settles = dict(cluster.as_completed(client, _pilot_task, specs, design=designs[0],
@@ -375,22 +413,7 @@ class DesignProblem:
         problem = dataclasses.replace(self, spec=spec)
         if self.plain:
             return problem._cluster_plain(designs, client, x64)
-        settings = speed_settings(spec, self.points, designs[0])  # the settle is fixed: no pilot
-        extra = 4
-        for attempt in (0, 1):
-            outs = dict(cluster.as_completed(client, _batch_task, range(n), problem=problem,
-                                             designs=designs, settings=settings, extra=extra,
-                                             x64=x64))
-            failed = [outs[j]["error"] for j in range(n) if "error" in outs[j]]
-            if failed:
-                if attempt:
-                    raise FloatingPointError(failed[0])
-                settings, extra = _rerun_batch_settings(settings)
-                continue
-            break
-        c = outs[0]
-        return problem._batch_values([outs[j]["row"] for j in range(n)], c["steady"],
-                                     c["settle_s"], c["measured_s"], c["a2e"])
+        return problem._cluster_batch(designs, client, x64)
 
     def _empty_a2(self, batch) -> list:
         """∫a_e² dt of the carrier without particles over each point's window (Eq. 17)."""
@@ -518,15 +541,18 @@ def _plain_task(item, *, problem: DesignProblem, designs, rerun: bool, x64: bool
             "clock": window_clock(prep), "settle_s": float(prep.settle_s)}
 
 
-def _batch_task(j: int, *, problem: DesignProblem, designs, settings: dict, extra: int,
+def _batch_task(item, *, problem: DesignProblem, designs, settings: dict, extra: int,
                 x64: bool) -> dict:
-    """A cluster task: design ``j`` of a stencil over operating points, on the stencil's common
-    batch preparation; a tripped health flag comes back as ``{"error": message}``."""
+    """A cluster task: seed ``s`` of design ``j`` (``item = (j, s)``) of a stencil over operating
+    points, on the stencil's common batch preparation (every seed's packing, one slot set); a
+    tripped health flag comes back as ``{"error": message}``."""
     from gearpd_jax.cluster import worker_setup
-    from gearpd_jax.design.batch import evaluate_speeds, prepare_speeds
+    from gearpd_jax.design.batch import SpeedBatch, evaluate_speeds, prepare_speeds
+    from gearpd_jax.design.objective import window_clock
 
     worker_setup(x64)
     spec, points = problem.spec, problem.points
+    j, s = item
 
     def make():
         batch = prepare_speeds(spec, points, designs, settings=settings, extra_capacity=extra)
@@ -534,12 +560,17 @@ def _batch_task(j: int, *, problem: DesignProblem, designs, settings: dict, extr
 
     batch, a2e = _worker_prepared(("batch", repr(problem), tuple(designs), repr(settings), extra),
                                   make)
+    one = SpeedBatch(batch.rpms, [p._replace(pos=p.pos[s:s + 1]) for p in batch.preps],
+                     batch.models, batch.settings)  # the ensemble of this seed alone
     x = designs[j]
     try:
-        ev = evaluate_speeds(spec, points, *x[:4], batch=batch, devices=1,
+        ev = evaluate_speeds(spec, points, *x[:4], batch=one, devices=1,
                              rolling_friction=x[4] if len(x) > 4 else None)
     except FloatingPointError as e:
         return {"error": str(e)}
-    return {"row": problem._batch_design(batch, x, ev, a2e), "steady": problem._batch_steady(ev),
-            "settle_s": float(ev.settle_s), "measured_s": float(ev.measured_s), "a2e": a2e}
-
+    centre = j == 0
+    return {"row": problem._batch_design(batch, x, ev, a2e), "settle_s": float(ev.settle_s),
+            "measured_s": float(ev.measured_s), "a2e": a2e,
+            "window": ev.window_per_seed if centre else None,
+            "carrier_window": ev.carrier_window_per_seed if centre else None,
+            "clocks": [window_clock(p) for p in batch.preps]}
