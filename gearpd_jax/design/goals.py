@@ -393,8 +393,8 @@ class DesignProblem:
                            for w, clk in zip(win, c["clocks"]))
             if OBJECTIVES[self.objective].carrier and c["carrier_window"] is not None:
                 cw = np.concatenate([outs[(0, s)]["carrier_window"] for s in seeds], axis=1)
-                steady = tuple(_both(d, block_stationarity(w, *clk, unit=CARRIER_UNIT).steady)
-                               for d, w, clk in zip(steady, cw, c["clocks"]))
+                steady = tuple(_both(d, block_stationarity(w, b, cy, rev, unit=CARRIER_UNIT).steady)
+                               for d, w, (b, cy, rev) in zip(steady, cw, c["clocks"]))
         return self._batch_values(rows, steady, c["settle_s"], c["measured_s"], c["a2e"])
 
     def _cluster_stencil(self, designs, client) -> StencilValues:
