@@ -137,7 +137,7 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
     ``start``); ``transform``: ``box`` or ``logistic`` (module docstring); ``learning_rate``:
     Adam's step in that coordinate (default :data:`DEFAULT_LEARNING_RATE`); ``client``: a
     ``distributed.Client`` (:mod:`gearpd_jax.cluster`) on which each iterate's stencil runs, one
-    task per design (``fd`` and ``spsa``; the same iterates as in this process)."""
+    task per design and seed (``fd`` and ``spsa``; the same iterates as in this process)."""
     problem = problem if problem is not None else DesignProblem(spec)
     bounds, sense = problem.bounds(), problem.sense
     problem.check_design(start)

@@ -375,7 +375,7 @@ def estimate_gradient(name: str, spec: DesignSpec, x, vary=("diameter",), **opti
             aggregate, mass budget) whose per-seed values they difference (default: the
             dissipation at ``spec``'s point); the others differentiate that dissipation only.
             ``fd`` and ``spsa`` take ``client``: a ``distributed.Client`` on which each design
-            of the stencil runs as one task (:meth:`DesignProblem.stencil`; the same estimate).
+            and seed of the stencil runs as one task (:meth:`DesignProblem.stencil`; the same estimate).
     """
     if name not in ESTIMATORS:
         raise ValueError(f"estimator: unknown estimator {name!r}; expected one of {ESTIMATORS}")

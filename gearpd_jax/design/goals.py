@@ -238,7 +238,7 @@ class DesignProblem:
         the centre) at every operating point, common packings (one slot set).
 
         ``client``: a ``distributed.Client`` (:mod:`gearpd_jax.cluster`) that runs each design
-        as one task: the same values as in this process (``"auto"`` settles are resolved first,
+        and seed as one task: the same values as in this process (``"auto"`` settles are resolved first,
         by the same pilots, as tasks; each task then builds the stencil's common slot set and
         packings itself; a tripped health flag re-runs the whole stencil with the documented
         settings, as here)."""
@@ -331,22 +331,11 @@ class DesignProblem:
     # -- on a cluster -------------------------------------------------------------------------
     def _cluster_plain(self, designs, client, x64: bool) -> StencilValues:
         """One task per design and seed; the seeds' values in the ensemble's order."""
-        from gearpd_jax import cluster
-        from gearpd_jax.design.objective import block_stationarity, check_bad
+        from gearpd_jax.design.objective import block_stationarity
 
         items = [(j, s) for j in range(len(designs)) for s in range(len(self.spec.seeds))]
-        for rerun in (False, True):
-            done = cluster.as_completed(client, _plain_task, items, problem=self,
-                                        designs=designs, rerun=rerun, x64=x64)
-            outs = {items[i]: r for i, r in done}
-            try:
-                check_bad(np.concatenate([np.ravel(outs[k]["bad"]) for k in items]),
-                          "finite-difference stencil")
-            except FloatingPointError:
-                if rerun:
-                    raise
-                continue
-            break
+        outs = _stencil_tasks(client, _plain_task, items, ({"rerun": False}, {"rerun": True}),
+                              problem=self, designs=designs, x64=x64)
         seeds = range(len(self.spec.seeds))
         rows = []
         for j in range(len(designs)):
@@ -361,24 +350,16 @@ class DesignProblem:
     def _cluster_batch(self, designs, client, x64: bool) -> StencilValues:
         """One task per design and seed of a stencil over operating points; the seeds' values
         in the ensemble's order, each point's stationarity tested on the whole ensemble."""
-        from gearpd_jax import cluster
         from gearpd_jax.design.batch import CARRIER_UNIT, speed_settings
         from gearpd_jax.design.objective import block_stationarity
 
         settings = speed_settings(self.spec, self.points, designs[0])  # a fixed settle: no pilot
-        extra = 4
+        rerun, rerun_extra = _rerun_batch_settings(settings)
         items = [(j, s) for j in range(len(designs)) for s in range(len(self.spec.seeds))]
-        for attempt in (0, 1):
-            done = cluster.as_completed(client, _batch_task, items, problem=self,
-                                        designs=designs, settings=settings, extra=extra, x64=x64)
-            outs = {items[i]: r for i, r in done}
-            failed = [outs[k]["error"] for k in items if "error" in outs[k]]
-            if failed:
-                if attempt:
-                    raise FloatingPointError(failed[0])
-                settings, extra = _rerun_batch_settings(settings)
-                continue
-            break
+        outs = _stencil_tasks(client, _batch_task, items,
+                              ({"settings": settings, "extra": 4},
+                               {"settings": rerun, "extra": rerun_extra}),
+                              problem=self, designs=designs, x64=x64)
         seeds = range(len(self.spec.seeds))
         rows = []
         for j in range(len(designs)):
@@ -486,6 +467,23 @@ def _rerun_batch_settings(settings: dict) -> tuple[dict, int]:
             RERUN_EXTRA_CAPACITY)
 
 
+def _stencil_tasks(client, task, items, attempts, **kw) -> dict:
+    """``task(item, **kw, **attempts[0])`` for every item of a stencil, one cluster task each;
+    when any task reports a tripped health flag (``{"error": message}``), the whole stencil again
+    with the next attempt's settings (the documented re-run), as in one process. Returns
+    ``{item: result}``; raises ``FloatingPointError`` when the last attempt trips too."""
+    from gearpd_jax import cluster
+
+    failed: list = []
+    for again in attempts:
+        done = cluster.as_completed(client, task, items, **kw, **again)
+        outs = {items[i]: r for i, r in done}
+        failed = [outs[k]["error"] for k in items if "error" in outs[k]]
+        if not failed:
+            return outs
+    raise FloatingPointError(failed[0])
+
+
 # A worker keeps the preparation of the stencil it last ran: the tasks of one stencil that land
 # on one worker build its slot set, packings and compiled program once.
 _WORKER_PREP: dict = {}
@@ -512,11 +510,13 @@ def _plain_task(item, *, problem: DesignProblem, designs, rerun: bool, x64: bool
     the stencil's common preparation (every seed's packing built, the slot set and pair-list
     template of the whole ensemble; ``rerun``: with
     :func:`~gearpd_jax.design.objective.rerun_settings`, as ``run_stencil``'s second attempt);
-    its health flags go back to the client, which checks the whole stencil."""
+    a tripped health flag comes back as ``{"error": message}`` (the message counts this task's
+    members)."""
     import jax.numpy as jnp
 
     from gearpd_jax.cluster import worker_setup
     from gearpd_jax.design.objective import (
+        check_bad,
         jitted_ensemble,
         prepare,
         rerun_settings,
@@ -535,8 +535,11 @@ def _plain_task(item, *, problem: DesignProblem, designs, rerun: bool, x64: bool
     prep = _worker_prepared(("plain", repr(problem), tuple(designs), rerun), make)
     one = prep._replace(pos=prep.pos[s:s + 1])  # the ensemble of this seed alone
     out = jitted_ensemble(one)(one, jnp.asarray(designs[j], float))
-    return {"bad": np.asarray(out[1]),
-            "row": problem._plain_design(prep, designs[j], np.asarray(out[0])),
+    try:
+        check_bad(np.asarray(out[1]), "finite-difference stencil")
+    except FloatingPointError as e:
+        return {"error": str(e)}
+    return {"row": problem._plain_design(prep, designs[j], np.asarray(out[0])),
             "window": np.asarray(out[2]) if j == 0 and len(out) > 2 else None,
             "clock": window_clock(prep), "settle_s": float(prep.settle_s)}
 
