@@ -21,7 +21,13 @@ from gearpd_jax.cli.options import (
 from gearpd_jax.config import settle_arg
 from gearpd_jax.outputs import check_out_dir, check_plot_path
 
-VARY = ("diameter", "fill", "restitution", "friction", "rolling_friction")
+VARY = ("diameter", "fill", "restitution", "friction", "rolling_friction", "density",
+        "hole_diameter", "hole_depth", "pitch_radius")
+#: The design variables (beyond d, ψ, e, μ, μ_r) whose start / fixed value is an option, with
+#: the SimulationConfig field it sets (gearpd_jax.design.objective.CONFIG_FIELD).
+EXTRA = {"density": ("--density", "density"), "hole_diameter": ("--hole-diameter-mm", "hole_diameter_mm"),
+         "hole_depth": ("--hole-depth-mm", "hole_depth_mm"),
+         "pitch_radius": ("--hole-radius-mm", "hole_radius_mm")}
 # gearpd_jax.design.estimators.ESTIMATORS and gearpd_jax.design.goals.OBJECTIVES / AGGREGATES,
 # spelled out so that --help does not import JAX
 ESTIMATOR_CHOICES = ("fd", "spsa", "windowed", "forward", "reverse")
@@ -54,7 +60,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "on d; default: no budget)")
     p.add_argument("--vary", default="diameter",
                    help="comma list of design variables to optimise: diameter,fill,restitution"
-                        "[,friction][,rolling_friction] (default diameter)")
+                        "[,friction][,rolling_friction][,density][,hole_diameter][,hole_depth]"
+                        "[,pitch_radius] (default diameter; the hole's variables keep "
+                        "--min-rim-mm of gear material around the hole)")
+    p.add_argument("--min-rim-mm", type=float, default=None, metavar="MM",
+                   help="when the hole is varied: the least gear material between a hole and "
+                        "the bore, the root circle and the next hole, mm (default: one module, "
+                        "4.5 mm; the paper's 15 mm holes at 30 mm leave 12.5, 10.9 and 8.0 mm)")
     p.add_argument("--compare-bruteforce", action="store_true",
                    help="also evaluate the brute-force grid (--grid-mm × --grid-fill × "
                         "--grid-restitution) on the same model and ensemble and report its optimum "
@@ -113,7 +125,17 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "settling time, s")
     p.add_argument("--duration", type=float, default=0.01, help="measurement window, s (default 0.01)")
     p.add_argument("--excitation", default=None, help="gear (default), sine or none")
-    p.add_argument("--hole-depth-mm", type=float, default=None, help="hole depth, mm (default 30)")
+    p.add_argument("--hole-depth-mm", type=float, default=None,
+                   help="start / fixed hole depth, mm, within 6–30 when varied (default 30)")
+    p.add_argument("--hole-diameter-mm", type=float, default=None,
+                   help="start / fixed hole diameter, mm, within 6–40 when varied (default 15)")
+    p.add_argument("--hole-radius-mm", type=float, default=None,
+                   help="start / fixed pitch radius of the hole centre, mm, within 15–50 when "
+                        "varied as pitch_radius (default 30)")
+    p.add_argument("--density", type=float, default=None, metavar="KG_M3",
+                   help="start / fixed particle density, kg/m³, within 2 000–19 000 when varied "
+                        "(Young's modulus and Poisson ratio stay the --material's; default: "
+                        "the material's, 7 850 for steel)")
     add_model_arguments(p)
     p.add_argument("--grid-mm", default="1:9:1",
                    help="brute-force diameters in mm, start:stop:step (inclusive) or a comma list, "
@@ -159,8 +181,10 @@ def spec_from_args(args):
     if args.seeds < 1:
         raise ValueError(f"--seeds: expected a positive integer, got {args.seeds}")
     cfg = model_config(args)
-    if args.hole_depth_mm is not None:
-        cfg["hole_depth_mm"] = args.hole_depth_mm
+    for _flag, field in EXTRA.values():
+        value = getattr(args, field, None)
+        if value is not None:
+            cfg[field] = value
     if getattr(args, "friction", None) is not None:
         cfg["friction"] = args.friction
     if getattr(args, "rolling_friction", None) is not None:
@@ -182,18 +206,20 @@ def problem_from_args(args, spec):
     from gearpd_jax.design.goals import DesignProblem
 
     flags = {"objective": "--objective", "aggregate": "--aggregate", "rpm": "--rpm",
-             "load_class": "--load-class", "max_added_mass_g": "--max-added-mass-g"}
+             "load_class": "--load-class", "max_added_mass_g": "--max-added-mass-g",
+             "min_rim_mm": "--min-rim-mm"}
     try:
         return DesignProblem(spec, getattr(args, "objective", "dissipation"),
                              tuple(operating_points(args)), getattr(args, "aggregate", "mean"),
-                             getattr(args, "max_added_mass_g", None))
+                             getattr(args, "max_added_mass_g", None),
+                             getattr(args, "min_rim_mm", None))
     except ValueError as e:
         name, rest = str(e).split(":", 1)
         raise ValueError(f"{flags.get(name, name)}:{rest}") from None
 
 
 def run(args) -> dict:
-    from gearpd_jax.design.objective import validate_design
+    from gearpd_jax.design.objective import BOUNDS, validate_design
 
     vary = tuple(v.strip() for v in args.vary.split(",") if v.strip())
     for v in vary:
@@ -231,7 +257,25 @@ def run(args) -> dict:
         start["friction"] = args.friction
     if rolling is not None:
         start["rolling_friction"] = rolling
-    problem.check_design(start, "--fill")
+    base = spec.base_config(args.diameter_mm, args.fill, args.restitution)
+    for v, (flag, field) in EXTRA.items():
+        if v in vary:
+            start[v] = float(getattr(base, field))
+            lo, hi = BOUNDS[v]
+            if not lo <= start[v] <= hi:
+                raise ValueError(f"{flag}: {start[v]:g} is outside the design bounds [{lo:g}, "
+                                 f"{hi:g}] of {v}")
+    if args.compare_bruteforce and any(v in EXTRA for v in vary):
+        raise ValueError("--compare-bruteforce: the grid spans --grid-mm × --grid-fill × "
+                         "--grid-restitution at the fixed material and hole; a search over "
+                         f"{', '.join(v for v in vary if v in EXTRA)} has no grid to compare with")
+    try:
+        problem.check_design(start, "--fill")
+    except ValueError as e:  # the hole's variables by their options
+        name, rest = str(e).split(":", 1)
+        flags_of = {"hole_diameter": "--hole-diameter-mm", "hole_depth": "--hole-depth-mm",
+                    "min_rim_mm": "--min-rim-mm"}
+        raise ValueError(f"{flags_of.get(name, name)}:{rest}") from None
     if not problem.plain and args.estimator not in ("fd", "spsa"):
         raise ValueError(f"--estimator: {args.estimator!r} differentiates the dissipation at one "
                          f"operating point; --objective {problem.objective} over "
@@ -337,6 +381,9 @@ def _run(args, spec, problem, start, vary, grid, grid_fill, grid_rest, opts, tar
         out["optimum"]["friction"] = res.design.get("friction", args.friction)
     if rolling is not None:
         out["optimum"]["rolling_friction"] = res.design.get("rolling_friction", rolling)
+    for v in EXTRA:
+        if v in res.design:
+            out["optimum"][v if v == "density" else f"{v}_mm"] = res.design[v]
     if target is not None:  # the optimum's figure from an ensemble that meets the target
         from gearpd_jax.design.objective import evaluate_to_target
 

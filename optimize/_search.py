@@ -60,7 +60,12 @@ from gearpd_jax.design.goals import DesignProblem
 
 # Private modules for now (the lead exports them; see the report): DesignSpec, BOUNDS,
 # evaluate_design, estimate_gradient.
-from gearpd_jax.design.objective import BOUNDS, DesignSpec, evaluate_design, evaluate_to_target
+from gearpd_jax.design.objective import (
+    BOUNDS,
+    DesignSpec,
+    evaluate_design,
+    evaluate_to_target,
+)
 
 __all__ = ["DEFAULT_LEARNING_RATE", "TRANSFORMS", "SearchResult", "bruteforce", "search"]
 
@@ -139,19 +144,25 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
     ``distributed.Client`` (:mod:`gearpd_jax.cluster`) on which each iterate's stencil runs, one
     task per design and seed (``fd`` and ``spsa``; the same iterates as in this process)."""
     problem = problem if problem is not None else DesignProblem(spec)
-    bounds, sense = problem.bounds(), problem.sense
-    problem.check_design(start)
     for v in vary:
         if v not in BOUNDS:
             raise ValueError(f"vary: unknown design variable {v!r}; expected {tuple(BOUNDS)}")
+    missing = [v for v in vary if v not in start]
+    if missing:
+        raise ValueError(f"vary: {missing[0]!r} has no start value in start")
+    # The fill's box bound is the mass budget's where the budget does not move with a varied
+    # variable; otherwise every iterate is projected onto it (DesignProblem.project).
+    moving = any(v in vary for v in ("density", "hole_diameter", "hole_depth"))
+    bounds = dict(BOUNDS) if moving else problem.bounds(start)
+    sense = problem.sense
+    problem.check_design(start)
     if transform not in TRANSFORMS:
         raise ValueError(f"transform: expected one of {TRANSFORMS}, got {transform!r}")
     if learning_rate is None:
         learning_rate = DEFAULT_LEARNING_RATE[transform]
     if not (isinstance(learning_rate, (int, float)) and learning_rate > 0):
         raise ValueError(f"learning_rate: expected a positive number, got {learning_rate!r}")
-    names = [n for n in ("diameter", "fill", "restitution", "friction", "rolling_friction")
-             if n in start]
+    point = problem.spec.point  # {name: value} → the design point x (its order)
     opts = dict(estimator_options or {})
     on_cluster = {} if client is None else {"client": client}
     log, total_cost, iters = [], 0.0, 0
@@ -184,7 +195,17 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
                 design = dict(s0)
                 for i, v in enumerate(vary):
                     design[v] = _phys(float(u[i]), v, transform, bounds)
-                x = tuple(design[n] for n in names)
+                try:
+                    # the rim and the moving mass budget: the iterate is the feasible design
+                    # nearest the Adam step's (in the box coordinate), u follows it
+                    feasible = problem.project(design, vary, bounds)
+                except ValueError as e:
+                    emit({"start": k, "iteration": it, "design": design, "status": f"stopped: {e}"})
+                    break
+                if feasible != design:
+                    design = feasible
+                    u = jnp.asarray([_unc(design[v], v, transform, bounds) for v in vary])
+                x = point(design)
                 key = tuple(round(float(c), 12) for c in x)
                 cached = key in memo
                 t0 = time.perf_counter()
@@ -277,8 +298,9 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
     if not math.isfinite(best_se):
         # Standard error of the objective at the best design: an ensemble evaluation (the
         # estimators without one differentiate the one-point dissipation only).
-        xb = [best[1][n] for n in names]
-        ev = evaluate_design(problem.spec, *xb[:4], **_rolling(xb[4] if len(xb) > 4 else None))
+        xb = point(best[1])
+        ev = evaluate_design(problem.spec, *xb[:4], **_rolling(xb[4] if len(xb) > 4 else None),
+                             **({"rest": xb[5:]} if len(xb) > 5 else {}))
         total_cost += 1.0
         best_value, best_se = ev.dissipated_per_cycle_J, ev.stderr_per_cycle_J
         n_best = float(ev.n_particles)

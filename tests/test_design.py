@@ -187,3 +187,51 @@ def test_design_path_runs_in_float32_and_agrees_with_float64(kernel, monkeypatch
         vals[prec] = D.evaluate_design(spec, 5.0, 0.6, 0.7, prep=prep).dissipated_per_cycle_J
     assert vals[64] > 0
     assert vals[32] == pytest.approx(vals[64], rel=0.02)
+
+
+def test_density_and_hole_designs_equal_simulate_runs():
+    """Density, hole diameter, depth and pitch radius as design entries: in one stencil (the
+    centre's template model, one packing for both designs) the second design's per-seed
+    dissipation equals ``simulate`` of its configuration (a rotating hole under the shaker:
+    the pitch radius sets the centrifugal field) from the same packing, time step, cadence,
+    settle and window; the packing lies inside the smaller hole and the pair-list box holds
+    the larger."""
+    spec = D.DesignSpec(rpm=600.0, excitation="sine", seeds=(0, 1), settle=1.5e-3,
+                        duration=1e-3, config={"sine_accel": 1000.0})
+    d, k = 4.0, 7
+
+    def fill_for(hole_d, depth):  # the fill of exactly k spheres: the relaxation is exact
+        return k / float(D.continuous_count(d * 1e-3, 1.0, hole_d * 0.5e-3, depth * 1e-3, 0.6))
+
+    x0 = (d, fill_for(10.0, 10.0), 0.7, 0.3, 0.0, 7850.0, 10.0, 10.0, 30.0)
+    x1 = (d, fill_for(10.5, 11.0), 0.7, 0.3, 0.0, 11340.0, 10.5, 11.0, 36.0)
+    prep = D.prepare(spec, [x0, x1])
+    pos = np.asarray(prep.pos)
+    assert np.all(np.hypot(pos[..., 0], pos[..., 1]) <= 5e-3 * 0.98 - 0.5 * d * 1e-3 + 1e-12)
+    assert np.all(np.abs(pos[..., 2]) <= 5e-3 * 0.98 - 0.5 * d * 1e-3 + 1e-12)
+    assert prep.model.box[0] == pytest.approx(10.5e-3 + 2 * prep.model.cutoff)
+    assert prep.model.box[2] == pytest.approx(11e-3 + 2 * prep.model.cutoff)
+    prep, (tot0, tot1) = D.run_stencil(spec, [x0, x1], prep=prep)
+    assert D.counts(prep, d, x1[1], D.design_hole(prep, x1)) == (pytest.approx(k), pytest.approx(k), False)
+    for x, tot in ((x0, tot0), (x1, tot1)):
+        for s in range(2):
+            cfg = spec.base_config(*x).replace(seed=s, settle=float(prep.settle_s),
+                                               duration=float(prep.measured_time),
+                                               dt=float(prep.model.dt))
+            assert (cfg.density, cfg.hole_diameter_mm, cfg.hole_depth_mm,
+                    cfg.hole_radius_mm) == x[5:]
+            p0 = pos[s][:k]
+            sm = gp.simulate(cfg, progress=False, log=lambda m: None,
+                             rebuild_every=prep.model.rebuild_every,
+                             start={"pos": p0, "vel": np.zeros_like(p0),
+                                    "angvel": np.zeros_like(p0)}).summary
+            assert sm["n_particles"] == k
+            assert float(tot[s]) == pytest.approx(sm["dissipated_J"]["total"], rel=1e-9)
+    # the second design differs in every entry that moves the physics: it dissipates differently
+    assert not np.allclose(tot0, tot1, rtol=1e-3)
+    with pytest.raises(ValueError, match="^density: 500.0 is outside"):
+        D.validate_design(*x0[:5], 500.0)
+    with pytest.raises(ValueError, match="^hole_diameter: .*also gives density"):
+        D.validate_design(*x0[:5], None, 12.0)
+    assert spec.point({"diameter": 4.0, "fill": 0.5, "restitution": 0.7, "pitch_radius": 33.0}) \
+        == (4.0, 0.5, 0.7, 0.3, 0.0, 7850.0, 15.0, 30.0, 33.0)

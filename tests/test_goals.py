@@ -314,3 +314,116 @@ def test_batch_carrier_window_equals_the_simulate_records():
         got = ev.carrier_window[q]
         assert got.n == mine.n >= 8 and got.steady == mine.steady
         assert got.mean == pytest.approx(mine.mean, rel=1e-6)
+
+
+HOLE_SPEC = D.DesignSpec(excitation="sine", seeds=(0, 1))
+HOLE = {"diameter": 3.0, "fill": 0.6, "restitution": 0.7}
+
+
+def test_hole_ligaments_and_rim_checks_on_the_papers_gear():
+    """The paper's gear (m 4.5 mm, 24 teeth: root radius 48.375 mm; bore 10 mm; 8 holes of
+    15 mm at 30 mm) leaves 12.5 mm to the bore, 10.875 mm to the root circle and
+    2·30·sin(π/8) − 15 mm between holes; the default minimum rim is one module."""
+    prob = G.DesignProblem(HOLE_SPEC)
+    assert prob.rim_mm == pytest.approx(4.5)
+    lig = prob.ligaments({**HOLE, "hole_diameter": 15.0})
+    assert lig["bore"] == pytest.approx(12.5) and lig["root"] == pytest.approx(10.875)
+    assert lig["neighbour"] == pytest.approx(60 * math.sin(math.pi / 8) - 15)
+    assert lig["face"] == pytest.approx(0.0)
+    prob.check_design({**HOLE, "hole_diameter": 15.0})
+    with pytest.raises(ValueError, match="^hole_diameter: .*less than the minimum rim 4.5 mm"):
+        prob.check_design({**HOLE, "hole_diameter": 20.0})
+    with pytest.raises(ValueError, match="^min_rim_mm:"):
+        G.DesignProblem(HOLE_SPEC, min_rim_mm=-1.0)
+    # only D varied, at r_p = 30 mm: the neighbour ligament binds, D = 60 sin(π/8) − 4.5
+    out = prob.project({**HOLE, "hole_diameter": 40.0}, ("hole_diameter",))
+    assert out["hole_diameter"] == pytest.approx(60 * math.sin(math.pi / 8) - 4.5)
+    assert out["fill"] == 0.6 and "pitch_radius" not in out
+    with pytest.raises(ValueError, match="^min_rim_mm: no hole"):
+        G.DesignProblem(HOLE_SPEC, min_rim_mm=30.0).project({**HOLE, "hole_diameter": 15.0},
+                                                            ("hole_diameter",))
+
+
+def test_rim_projection_is_the_nearest_feasible_hole():
+    """Both the hole's diameter and pitch radius varied: the projection of an infeasible hole
+    is feasible and no feasible point of a fine grid in the box coordinate is nearer."""
+    prob = G.DesignProblem(HOLE_SPEC)
+    b = D.BOUNDS
+    lo = np.array([b["hole_diameter"][0], b["pitch_radius"][0]])
+    w = np.array([b["hole_diameter"][1], b["pitch_radius"][1]]) - lo
+    zd, zr = np.meshgrid(np.linspace(0, 1, 601), np.linspace(0, 1, 601), indexing="ij")
+    dd, rr = lo[0] + w[0] * zd, lo[1] + w[1] * zr
+    rim = prob.rim_mm
+    ok = ((rr - dd / 2 - 10.0 >= rim) & (48.375 - rr - dd / 2 >= rim)
+          & (2 * rr * math.sin(math.pi / 8) - dd >= rim))
+    for start in ((40.0, 45.0), (35.0, 16.0), (6.5, 49.0), (30.0, 30.0)):
+        out = prob.project({**HOLE, "hole_diameter": start[0], "pitch_radius": start[1]},
+                           ("hole_diameter", "pitch_radius"))
+        lig = prob.ligaments(out)
+        assert min(lig["bore"], lig["root"], lig["neighbour"]) >= rim - 1e-9, (start, lig)
+        z = (np.array([out["hole_diameter"], out["pitch_radius"]]) - lo) / w
+        z0 = (np.array(start) - lo) / w
+        grid_best = np.min(np.hypot(zd[ok] - z0[0], zr[ok] - z0[1]))
+        assert np.hypot(*(z - z0)) <= grid_best + 1e-9, start
+        assert np.hypot(*(z - z0)) >= grid_best - 2.5e-3, start  # the grid's spacing
+    inside = {**HOLE, "hole_diameter": 15.0, "pitch_radius": 30.0}
+    assert prob.project(inside, ("hole_diameter", "pitch_radius")) == inside
+
+
+def test_mass_budget_with_density_and_hole_varied():
+    """The bed's mass holes·ψ·φ·V·ρ: with density varied the budget moves with it; the
+    projection lowers the fill (when varied), else the density, to the budget."""
+    m = 2.0
+    prob = G.DesignProblem(SPEC, max_added_mass_g=m)
+    heavy = {"diameter": 4.0, "fill": 0.6, "restitution": 0.7, "friction": 0.3,
+             "rolling_friction": 0.0, "density": 15000.0}
+    per_fill = 1e3 * 0.6 * math.pi * 5e-3**2 * 10e-3  # g per (ψ = 1) per kg/m³
+    assert prob.mass_at_fill(1.0, heavy) == pytest.approx(per_fill * 15000.0)
+    assert prob.fill_bounds(heavy)[1] == pytest.approx(m / (per_fill * 15000.0))
+    assert prob.added_mass_g(D.DesignSpec.point(SPEC, heavy), 1.0) == pytest.approx(
+        1e3 * 15000.0 * math.pi * 4e-3**3 / 6)
+    out = prob.project(heavy, ("density", "fill"))
+    assert out["density"] == 15000.0 and prob.mass_at_fill(out["fill"], out) == pytest.approx(m)
+    out = prob.project({**heavy, "fill": 0.3}, ("density",))
+    assert out["fill"] == 0.3 and prob.mass_at_fill(0.3, out) == pytest.approx(m)
+    assert out["density"] == pytest.approx(m / (per_fill * 0.3))
+    light = {**heavy, "density": 3000.0, "fill": 0.3}
+    assert prob.project(light, ("density", "fill")) == light  # under budget: unchanged
+    with pytest.raises(ValueError, match="^max_added_mass_g: no design"):
+        # 0.9 g at ψ 0.95 with the lightest density, 2 000 kg/m³
+        G.DesignProblem(SPEC, max_added_mass_g=0.8).project({**heavy, "fill": 0.95}, ("density",))
+    # the hole's diameter lowers the mass as D²
+    hole = {**heavy, "density": 7850.0, "fill": 0.3, "hole_diameter": 10.0}
+    out = G.DesignProblem(SPEC, max_added_mass_g=0.8).project(hole, ("hole_diameter",))
+    assert G.DesignProblem(SPEC).mass_at_fill(0.3, out) == pytest.approx(0.8)
+    assert out["hole_diameter"] == pytest.approx(10.0 * math.sqrt(0.8 / (0.3 * 7850.0 * per_fill)))
+
+
+def test_search_over_the_hole_stays_feasible_and_reaches_the_rim_vertex():
+    """Maximising D + r_p over the hole: along the root-circle constraint the objective grows
+    towards smaller r_p until the neighbour ligament binds — the vertex r_p + D/2 = r_f − rim,
+    D = 2 r_p sin(π/8) − rim. Every iterate and stencil centre is feasible."""
+    prob = G.DesignProblem(HOLE_SPEC)
+    centres = []
+
+    def fake_stencil(self, designs, client=None):
+        centres.append(designs[0])
+        v = np.asarray([[x[6] + x[8]] * 2 for x in designs])
+        return G.StencilValues(v[None], v, None, 0.0, (False,) * len(designs),
+                               (10.0,) * len(designs), (None,))
+
+    mp = pytest.MonkeyPatch()
+    mp.setattr(G.DesignProblem, "stencil", fake_stencil)
+    try:
+        res = search(HOLE_SPEC, {**HOLE, "hole_diameter": 15.0, "pitch_radius": 30.0},
+                     ("hole_diameter", "pitch_radius"), steps=40, progress=False, problem=prob)
+    finally:
+        mp.undo()
+    s = math.sin(math.pi / 8)
+    r_star = (48.375 - 4.5 + 2.25) / (1 + s)
+    assert res.design["pitch_radius"] == pytest.approx(r_star, abs=0.05)
+    assert res.design["hole_diameter"] == pytest.approx(2 * r_star * s - 4.5, abs=0.05)
+    for x in centres:
+        lig = prob.ligaments(D.design_dict(x))
+        assert min(lig["bore"], lig["root"], lig["neighbour"]) >= 4.5 - 1e-9
+    assert res.value == pytest.approx(res.design["hole_diameter"] + res.design["pitch_radius"])

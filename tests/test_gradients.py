@@ -76,3 +76,31 @@ def test_vmap_of_rollout_equals_loop(setup):
     batched = jax.vmap(lambda e: f(e, jnp.asarray(2 * R)))(es)
     for k in range(2):
         assert float(batched[k]) == pytest.approx(float(f(es[k], jnp.asarray(2 * R))), rel=1e-10)
+
+
+def test_density_and_hole_gradients_match_finite_differences(setup):
+    """The design variables density, hole radius, depth and pitch radius are Model arrays: the
+    tangent of a short rollout's dissipation (rotating hole: the pitch radius sets the
+    centrifugal field; the bed touches the walls) equals central differences."""
+    import equinox as eqx
+
+    base, s0 = setup
+    fields = {
+        "density": lambda m: m.material.density,
+        "hole_radius": lambda m: m.cavity.radius,
+        "depth": lambda m: m.cavity.depth,
+        "pitch_radius": lambda m: m.cavity.pitch_radius,
+    }
+    for name, where in fields.items():
+        def f(v, where=where):
+            s, _ = run_blocks(eqx.tree_at(where, base, v), s0, 40)
+            return s.ledger.dissipated
+
+        f = jax.jit(f)
+        v0 = jnp.asarray(where(base))
+        tangent = float(jax.jvp(f, (v0,), (jnp.ones(()),))[1])
+        # lengths: a step well below the contact switch's smoothing (1e-8 m), as for the radius
+        h = float(v0) * (1e-6 if name == "density" else 1e-8)
+        fd = (float(f(v0 + h)) - float(f(v0 - h))) / (2 * h)
+        assert np.isfinite(tangent) and tangent != 0.0, name
+        assert tangent == pytest.approx(fd, rel=2e-3), (name, tangent, fd)

@@ -511,3 +511,36 @@ def test_cli_workers_reach_the_search_stencils(monkeypatch, capsys):
     assert "--workers: the cluster runs the fd and spsa estimators' stencils" in err
     assert len(seen) == 2  # refused before any run
 
+
+
+def test_cli_density_and_hole_variables_reach_the_search(monkeypatch, capsys):
+    """``--vary density,hole_diameter,pitch_radius``: the estimator sees the design point with
+    the options' start values (friction, rolling friction and depth from the configuration in
+    between), the result names them with the hole's ligaments; bad starts name the option."""
+    seen = []
+
+    def spy(name, spec, x, vary, **_):
+        import numpy as np
+
+        seen.append((tuple(x), tuple(vary)))
+        return GradientEstimate(1e-3, np.zeros(len(vary)), np.full(len(vary), 1e-9), 7.0, name,
+                                tuple(vary), value_stderr=1e-5, n_particles=20.0)
+
+    monkeypatch.setattr(search_mod, "estimate_gradient", spy)
+    base = ["--excitation", "sine", "--seeds", "2", "--no-progress", "--json", "--steps", "1",
+            "--vary", "density,hole_diameter,pitch_radius", "--diameter-mm", "4"]
+    assert optimize_main(base + ["--density", "11340", "--hole-diameter-mm", "16",
+                                 "--hole-radius-mm", "31"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert seen[0] == ((4.0, 0.6, 0.7, 0.3, 0.0, 11340.0, 16.0, 30.0, 31.0),
+                       ("density", "hole_diameter", "pitch_radius"))
+    o = out["optimum"]
+    assert (o["density"], o["hole_diameter_mm"], o["pitch_radius_mm"]) == (11340.0, 16.0, 31.0)
+    assert o["ligaments_mm"]["bore"] == pytest.approx(31 - 8 - 10) and o["min_rim_mm"] == 4.5
+    assert o["added_mass_g"] == pytest.approx(1e3 * 20.0 * 11340.0 * math.pi * 4e-3**3 / 6)
+    for extra, flag in ((["--hole-diameter-mm", "24"], "--hole-diameter-mm"),  # 0.96 mm to the next hole
+                        (["--min-rim-mm", "25"], "--min-rim-mm"),
+                        (["--density", "100"], "--density"),
+                        (["--compare-bruteforce"], "--compare-bruteforce")):
+        assert optimize_main(base + extra) == 2, extra
+        assert f"error: {flag}:" in capsys.readouterr().err, extra

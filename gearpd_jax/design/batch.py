@@ -55,6 +55,7 @@ from gearpd_jax.design.objective import (
     Prepared,
     check_bad,
     counts,
+    design_hole,
     design_tuple,
     member_dissipation,
     neutral,
@@ -333,7 +334,7 @@ def _se(a, axis):
 
 
 def evaluate_speeds(spec: DesignSpec, rpms, diameter_mm, fill, restitution, friction=None, *,
-                    rolling_friction=None,
+                    rolling_friction=None, rest: tuple = (),
                     grad: str | None = None, vary=("diameter", "fill", "restitution"),
                     devices=None, chunk="auto", checkpoint: bool = True,
                     settings: dict | None = None, batch: SpeedBatch | None = None) -> SpeedEvaluation:
@@ -360,7 +361,7 @@ def evaluate_speeds(spec: DesignSpec, rpms, diameter_mm, fill, restitution, fric
     if grad not in GRAD_MODES:
         raise ValueError(f"grad: expected one of {GRAD_MODES}, got {grad!r}")
     x = tuple(float(v) for v in design_tuple(diameter_mm, fill, restitution, friction,
-                                             rolling_friction))
+                                             rolling_friction, *rest))
     vary = tuple(vary)
     for v in vary:
         if v not in INDEX or INDEX[v] >= len(x):
@@ -413,7 +414,7 @@ def evaluate_speeds(spec: DesignSpec, rpms, diameter_mm, fill, restitution, fric
         gs = g.reshape(r_n, s_n, h_n, len(vary)).sum(axis=2)
         gp = gs.mean(axis=1) * scale[:, None]
         gse = _se(gs, 1) * scale[:, None]
-    n_eff, n_req, capped = counts(prep, x[0], x[1])
+    n_eff, n_req, capped = counts(prep, x[0], x[1], design_hole(prep, x))
     steady = carrier_steady = win_seed = cw = None
     if grad is None:  # the window's stationarity per speed (the seeds' mean series)
         win_seed = win.reshape(r_n, s_n, h_n, -1).sum(axis=2)

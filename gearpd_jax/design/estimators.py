@@ -53,10 +53,12 @@ from gearpd_jax.design.goals import DesignProblem
 from gearpd_jax.design.objective import (
     BOUNDS,
     INDEX,
+    VARIABLES,
     DesignSpec,
     Prepared,
     check_bad,
     counts,
+    design_hole,
     design_model,
     ensemble_dissipation,
     jitted_ensemble,
@@ -109,7 +111,7 @@ class GradientEstimate(NamedTuple):
 def _capped(prep: Prepared, x) -> bool:
     if not math.isfinite(getattr(prep, "n_cap", math.inf)):  # every count of the stencil packs
         return False
-    return bool(counts(prep, float(x[0]), float(x[1]))[2])
+    return bool(counts(prep, float(x[0]), float(x[1]), design_hole(prep, x))[2])
 
 
 def _design_tuple(x):
@@ -121,8 +123,8 @@ def _check_vary(vary, x):
         if v not in INDEX:
             raise ValueError(f"vary: unknown design variable {v!r}; expected {tuple(INDEX)}")
         if INDEX[v] >= len(x):
-            raise ValueError(f"vary: {v!r} needs the design to include it (x = (d, ψ, e, μ, μ_r): "
-                             "friction as a 4th entry, rolling friction as a 5th)")
+            raise ValueError(f"vary: {v!r} needs the design to include it (x = {VARIABLES}, "
+                             f"in this order: {v} is entry {INDEX[v] + 1})")
 
 
 def _scale(name):
@@ -215,8 +217,8 @@ def _side(x, h, name, bounds=None):
 
 def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL, problem=None, client=None):
     problem = problem if problem is not None else DesignProblem(spec)
-    bounds = problem.bounds()
     x = _design_tuple(x)
+    bounds = problem.bounds(x)
     designs = [x]
     plan = []  # (h, kind, index of the + design or None, index of the - design or None)
     for v in vary:
@@ -254,8 +256,8 @@ def _fd(spec, x, vary, h_rel=DEFAULT_STEP_REL, problem=None, client=None):
 def _spsa(spec, x, vary, c_rel=DEFAULT_STEP_REL, directions=4, seed=0, problem=None,
           client=None):
     problem = problem if problem is not None else DesignProblem(spec)
-    bounds = problem.bounds()
     x = _design_tuple(x)
+    bounds = problem.bounds(x)
     rng = np.random.default_rng(seed)
     scale = np.asarray([_step(x[INDEX[v]], 1.0, v, bounds) for v in vary])
     deltas = rng.choice([-1.0, 1.0], size=(directions, len(vary)))

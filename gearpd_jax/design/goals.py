@@ -55,6 +55,7 @@ dissipation of one point only.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from typing import Any, NamedTuple
 
@@ -62,9 +63,11 @@ import numpy as np
 
 from gearpd_jax.design.objective import (
     BOUNDS,
+    HOLE_VARIABLES,
     RERUN_EXTRA_CAPACITY,
     DesignSpec,
     counts,
+    design_hole,
     per_cycle,
     rerun_cadence,
     run_stencil,
@@ -129,6 +132,10 @@ class DesignProblem:
         points: operating points ``((rpm, load_class), …)``; empty: ``spec``'s one point.
         aggregate: ``mean``, ``worst`` or ``pooled`` (:data:`AGGREGATES`).
         max_added_mass_g: particle mass budget over all holes, g (``None``: none).
+        min_rim_mm: the least gear material a hole design leaves to the bore, the root circle
+            and the next hole, mm (``None``: one module of the gear, 4.5 mm on the paper's,
+            whose 15 mm holes at 30 mm leave 12.5, 10.9 and 8.0 mm); checked when the hole is
+            a design variable (:meth:`project`).
     """
 
     spec: DesignSpec
@@ -136,6 +143,7 @@ class DesignProblem:
     points: tuple = ()
     aggregate: str = "mean"
     max_added_mass_g: float | None = None
+    min_rim_mm: float | None = None
 
     def __post_init__(self):
         if self.objective not in OBJECTIVES:
@@ -159,6 +167,9 @@ class DesignProblem:
         if pts[0] != (spec.rpm, spec.load_class):
             spec = dataclasses.replace(spec, rpm=pts[0][0], load_class=pts[0][1])
         object.__setattr__(self, "spec", spec)
+        r = self.min_rim_mm
+        if r is not None and not (isinstance(r, (int, float)) and math.isfinite(r) and r >= 0):
+            raise ValueError(f"min_rim_mm: expected a non-negative rim in mm, got {r!r}")
         m = self.max_added_mass_g
         if m is not None:
             if not (isinstance(m, (int, float)) and math.isfinite(m) and m > 0):
@@ -179,43 +190,192 @@ class DesignProblem:
         """The one-point dissipation problem (the path of earlier studies)."""
         return self.objective == "dissipation" and len(self.points) == 1
 
-    # -- mass ---------------------------------------------------------------------------------
+    # -- mass and geometry ---------------------------------------------------------------------
 
-    def _hole(self, diameter_mm=3.0):
-        cfg = self.spec.base_config(diameter_mm, 0.6, 0.7)
+    def _config(self, design=None):
+        """The SimulationConfig of ``design`` (a point ``x``, a ``{name: value}`` dict or a
+        diameter in mm; None: the spec's configuration at 3 mm)."""
+        if design is None or isinstance(design, (int, float)):
+            return self.spec.base_config(3.0 if design is None else float(design), 0.6, 0.7)
+        x = self.spec.point(design) if isinstance(design, dict) else tuple(design)
+        return self.spec.base_config(*x)
+
+    def _hole(self, design=None):
+        cfg = self._config(design)
         return (cfg.hole_diameter_mm * 0.5e-3, cfg.hole_depth_mm * 1e-3, cfg.count_fraction,
                 cfg.density)
 
-    def mass_at_fill(self, fill: float) -> float:
-        """Particle mass over all holes at filling rate ``fill`` (uncapped bulk count), g."""
-        r, depth, frac, rho = self._hole()
+    def mass_at_fill(self, fill: float, design=None) -> float:
+        """Particle mass over all holes at filling rate ``fill`` (uncapped bulk count), g, in
+        the hole and of the density of ``design`` (default: the configuration's)."""
+        r, depth, frac, rho = self._hole(design)
         return 1e3 * self.spec.holes * fill * frac * math.pi * r * r * depth * rho
 
-    def added_mass_g(self, diameter_mm: float, n_particles: float) -> float:
-        """Mass of ``n_particles`` spheres of ``diameter_mm`` in every hole, g."""
-        rho = self._hole(diameter_mm)[3]
-        return 1e3 * self.spec.holes * n_particles * rho * math.pi * (diameter_mm * 1e-3) ** 3 / 6
+    def added_mass_g(self, design, n_particles: float) -> float:
+        """Mass of ``n_particles`` spheres of ``design`` (a diameter in mm, a point ``x`` or a
+        ``{name: value}`` dict; its density where it has one) in every hole, g."""
+        cfg = self._config(design)
+        return (1e3 * self.spec.holes * n_particles * cfg.density * math.pi
+                * (cfg.diameter_mm * 1e-3) ** 3 / 6)
 
-    def fill_bounds(self) -> tuple[float, float]:
-        """The filling rate's bounds under the mass budget (the design bound otherwise)."""
+    def fill_bounds(self, design=None) -> tuple[float, float]:
+        """The filling rate's bounds under the mass budget at ``design``'s hole and density
+        (the design bound otherwise)."""
         lo, hi = BOUNDS["fill"]
         if self.max_added_mass_g is None:
             return lo, hi
-        return lo, min(hi, self.max_added_mass_g / self.mass_at_fill(1.0))
+        return lo, min(hi, self.max_added_mass_g / self.mass_at_fill(1.0, design))
 
-    def bounds(self) -> dict:
-        """:data:`~gearpd_jax.design.objective.BOUNDS` with the fill bound of the budget."""
-        return {**BOUNDS, "fill": self.fill_bounds()}
+    def bounds(self, design=None) -> dict:
+        """:data:`~gearpd_jax.design.objective.BOUNDS` with the fill bound of the budget at
+        ``design`` (default: the configuration's hole and density)."""
+        return {**BOUNDS, "fill": self.fill_bounds(design)}
 
     def check_design(self, design: dict, flag: str = "fill") -> None:
-        """``ValueError`` naming ``flag`` when ``design['fill']`` exceeds the mass budget."""
-        hi = self.fill_bounds()[1]
+        """``ValueError`` naming ``flag`` when ``design['fill']`` exceeds the mass budget, or
+        naming the hole's variable when a hole ``design`` leaves less than the minimum rim
+        (:meth:`ligaments`)."""
+        hi = self.fill_bounds(design)[1]
         if self.max_added_mass_g is not None and design["fill"] > hi * (1 + 1e-12):
             raise ValueError(
-                f"{flag}: {design['fill']:g} puts {self.mass_at_fill(design['fill']):.4g} g of "
+                f"{flag}: {design['fill']:g} puts {self.mass_at_fill(design['fill'], design):.4g} g of "
                 f"particles in the {self.spec.holes} hole(s), over the budget "
                 f"--max-added-mass-g {self.max_added_mass_g:g} (the largest fill within it: "
                 f"{hi:.4g})")
+        if any(v in design for v in HOLE_VARIABLES):
+            lig = self.ligaments(design)
+            if lig.pop("face") < -1e-9:
+                raise ValueError(f"hole_depth: {self._config(design).hole_depth_mm:g} mm is "
+                                 f"deeper than the gear's face width "
+                                 f"({1e3 * float(self.gear.face_width):g} mm)")
+            short = {k: v for k, v in lig.items() if v < self.rim_mm * (1 - 1e-9)}
+            if short:
+                # no hole at all leaves the rim: say so (naming min_rim_mm)
+                self.project(design, [v for v in HOLE_VARIABLES if v in design])
+                name = "hole_diameter"
+                raise ValueError(
+                    f"{name}: the hole (diameter {self._config(design).hole_diameter_mm:g} mm, "
+                    f"depth {self._config(design).hole_depth_mm:g} mm, pitch radius "
+                    f"{self._config(design).hole_radius_mm:g} mm) leaves "
+                    + ", ".join(f"{v:.3g} mm to the {k}" for k, v in short.items())
+                    + f", less than the minimum rim {self.rim_mm:g} mm (min_rim_mm); a "
+                    "smaller hole or another pitch radius leaves it")
+
+    @property
+    def gear(self):
+        """The gear of the spec's preset (:class:`gearpd_jax.gear.geometry.GearPair`)."""
+        return _gear(self._config().gear_preset)
+
+    @property
+    def rim_mm(self) -> float:
+        """The least material a hole leaves to the bore, the root circle and the next hole, mm
+        (``min_rim_mm``; default one module of the gear; the hole depth at most the face
+        width)."""
+        return (float(self.min_rim_mm) if self.min_rim_mm is not None
+                else 1e3 * float(self.gear.module))
+
+    def ligaments(self, design=None) -> dict[str, float]:
+        """The gear's material around the hole of ``design``, mm: ``bore``, ``root``,
+        ``neighbour`` (:meth:`gearpd_jax.gear.geometry.GearPair.hole_ligaments`, the gear's
+        ``n_holes``) and ``face``: the face width less the hole's depth (≥ 0: a hole may go
+        through the gear)."""
+        cfg = self._config(design)
+        lig = self.gear.hole_ligaments(cfg.hole_diameter_mm * 1e-3, cfg.hole_radius_mm * 1e-3)
+        out = {k: 1e3 * v for k, v in lig.items()}
+        out["face"] = 1e3 * float(self.gear.face_width) - cfg.hole_depth_mm
+        return out
+
+    def project(self, design: dict, vary, bounds: dict | None = None) -> dict:
+        """The design the search evaluates for ``design`` (its varied variables ``vary`` moved,
+        the others kept): within ``bounds`` (default :data:`BOUNDS`),
+
+        * the hole's rim constraints (:meth:`ligaments` ≥ :attr:`rim_mm`; linear in the hole
+          diameter and pitch radius): the nearest feasible point in the search's box
+          coordinate (each variable scaled to its range), by Dykstra's alternating
+          projections, and the depth at most the face width;
+        * the mass budget: when it depends on a varied variable other than the fill (density,
+          hole size), the first varied of fill, density, hole depth, hole diameter is lowered
+          until the bed weighs the budget (the fill's own bound is a box bound,
+          :meth:`fill_bounds`).
+
+        ``ValueError`` naming ``min_rim_mm`` or ``max_added_mass_g`` when no design satisfies
+        them."""
+        b = bounds or BOUNDS
+        out = dict(design)
+        hv = [v for v in ("hole_diameter", "pitch_radius") if v in vary]
+        if hv:
+            out = self._project_rim(out, hv, b)
+        if "hole_depth" in vary:
+            face = 1e3 * float(self.gear.face_width)
+            out["hole_depth"] = min(out["hole_depth"], face)
+        if self.max_added_mass_g is not None and any(v in vary for v in _MASS_VARIABLES[1:]):
+            out = self._project_mass(out, vary, b)
+        return out
+
+    def _project_rim(self, design: dict, hv, b) -> dict:
+        cfg = self._config(design)
+        g, rim = self.gear, self.rim_mm
+        bore, rf = 1e3 * float(g.bore_radius), 1e3 * float(g.root_radii()[1])
+        s = math.sin(math.pi / g.n_holes) if g.n_holes > 1 else 0.0
+        # rows a_D·D + a_R·R_p ≤ c (mm): bore, root, neighbour
+        rows = [(0.5, -1.0, -bore - rim), (0.5, 1.0, rf - rim)]
+        if g.n_holes > 1:
+            rows.append((1.0, -2.0 * s, -rim))
+        val = {"hole_diameter": cfg.hole_diameter_mm, "pitch_radius": cfg.hole_radius_mm}
+        lo = np.array([b[v][0] for v in hv])
+        w = np.array([b[v][1] - b[v][0] for v in hv])
+        half = []  # half-spaces a·z ≤ c in the box coordinate of the varied variables
+        for a_d, a_r, c in rows:
+            coef = {"hole_diameter": a_d, "pitch_radius": a_r}
+            c_z = c - sum(coef[v] * val[v] for v in coef if v not in hv)
+            a = np.array([coef[v] for v in hv])
+            c_z -= float(a @ lo)
+            half.append((a * w, c_z))
+        z = np.clip((np.array([val[v] for v in hv]) - lo) / w, 0.0, 1.0)
+        inc = [np.zeros_like(z) for _ in range(len(half) + 1)]
+        for _ in range(2000):
+            z_old = z.copy()
+            for i in range(len(half) + 1):
+                y = z + inc[i]
+                if i < len(half):
+                    a, c = half[i]
+                    viol = float(a @ y) - c
+                    new = y - max(0.0, viol) / float(a @ a) * a if a @ a > 0 else y
+                else:
+                    new = np.clip(y, 0.0, 1.0)
+                inc[i] = y - new
+                z = new
+            if np.max(np.abs(z - z_old)) < 1e-13:
+                break
+        if any(float(a @ z) - c > 1e-9 for a, c in half):
+            raise ValueError(
+                f"min_rim_mm: no hole within the bounds of {', '.join(hv)} leaves {rim:g} mm to "
+                f"the bore, the root circle and the next hole (pitch radius "
+                f"{cfg.hole_radius_mm:g} mm, diameter {cfg.hole_diameter_mm:g} mm)")
+        out = dict(design)
+        for v, zv, l0, wv in zip(hv, z, lo, w):
+            out[v] = float(min(b[v][1], max(b[v][0], l0 + wv * zv)))
+        return out
+
+    def _project_mass(self, design: dict, vary, b) -> dict:
+        out = dict(design)
+        budget = float(self.max_added_mass_g)  # type: ignore[arg-type]
+        for v in _MASS_VARIABLES:
+            mass = self.mass_at_fill(out["fill"], out)
+            if mass <= budget * (1 + 1e-12):
+                return out
+            if v not in vary:
+                continue
+            cur = out[v] if v in out else getattr(self._config(out), _CONFIG[v])
+            ratio = budget / mass
+            new = cur * (math.sqrt(ratio) if v == "hole_diameter" else ratio)
+            out[v] = max(b[v][0], new)
+        if self.mass_at_fill(out["fill"], out) > budget * (1 + 1e-9):
+            raise ValueError(
+                f"max_added_mass_g: no design within the bounds of {', '.join(vary)} keeps the "
+                f"bed under {budget:g} g ({self.mass_at_fill(out['fill'], out):.4g} g at "
+                f"{out})")
+        return out
 
     # -- evaluation ---------------------------------------------------------------------------
 
@@ -252,9 +412,9 @@ class DesignProblem:
     # -- the one-point dissipation path -------------------------------------------------------
     def _plain_design(self, prep, x, tot) -> tuple:
         """(values (S,), capped, count) of design ``x`` from its per-seed totals."""
-        n_eff, _, capped = counts(prep, x[0], x[1])
+        n_eff, _, capped = counts(prep, x[0], x[1], design_hole(prep, x))
         vals = self._values(np.asarray(per_cycle(prep, np.asarray(tot))), None, None, None,
-                            self.added_mass_g(x[0], n_eff))
+                            self.added_mass_g(x, n_eff))
         return vals, capped, n_eff
 
     def _plain_values(self, rows, steady, settle_s) -> StencilValues:
@@ -274,7 +434,7 @@ class DesignProblem:
         """(values (Q, S), carrier ∫a² dt (Q, S), capped, count) of design ``x``."""
         q_n, s_n = np.shape(ev.per_seed_J)  # the seeds this evaluation ran
         vals, a2_all = np.empty((q_n, s_n)), np.zeros((q_n, s_n))
-        mass = self.added_mass_g(x[0], ev.n_particles)
+        mass = self.added_mass_g(x, ev.n_particles)
         for q in range(q_n):
             a2 = ev.carrier_a2_per_seed[q] if ev.carrier_a2_per_seed is not None else None
             if a2 is not None:
@@ -314,7 +474,7 @@ class DesignProblem:
                                    extra_capacity=extra)
             try:
                 evs = [evaluate_speeds(self.spec, self.points, *x[:4], batch=batch, devices=1,
-                                       rolling_friction=x[4] if len(x) > 4 else None)
+                                       rolling_friction=x[4] if len(x) > 4 else None, rest=x[5:])
                        for x in designs]
             except FloatingPointError:
                 if attempt:
@@ -444,13 +604,18 @@ class DesignProblem:
         return {"value": value, "stderr": se, "points": pts}
 
     def constraint(self, design: dict, n_particles: float) -> dict:
-        """The mass budget's status at ``design`` with ``n_particles`` spheres per hole."""
-        mass = self.added_mass_g(design["diameter"], n_particles)
+        """The mass budget's status at ``design`` with ``n_particles`` spheres per hole, and,
+        for a hole design, the gear material around the hole (``ligaments_mm``, the minimum
+        ``min_rim_mm``)."""
+        mass = self.added_mass_g(design, n_particles)
         out: dict[str, Any] = {"added_mass_g": mass, "max_added_mass_g": self.max_added_mass_g}
+        if any(v in design for v in HOLE_VARIABLES):
+            out["ligaments_mm"] = self.ligaments(design)
+            out["min_rim_mm"] = self.rim_mm
         if self.max_added_mass_g is None:
             out["status"] = "unconstrained"
         else:
-            hi = self.fill_bounds()[1]
+            hi = self.fill_bounds(design)[1]
             active = design["fill"] >= hi * (1 - 1e-9) and hi < BOUNDS["fill"][1]
             out["status"] = ("active (fill on the budget's bound)" if active else
                              "satisfied") if mass <= self.max_added_mass_g * (1 + 1e-9) else "violated"
@@ -459,6 +624,18 @@ class DesignProblem:
 
 
 __all__ = ["AGGREGATES", "OBJECTIVES", "DesignProblem", "Objective", "StencilValues"]
+
+#: What the mass budget's projection lowers, in this order (the first varied one).
+_MASS_VARIABLES = ("fill", "density", "hole_depth", "hole_diameter")
+_CONFIG = {"fill": "fill", "density": "density", "hole_depth": "hole_depth_mm",
+           "hole_diameter": "hole_diameter_mm"}
+
+
+@functools.lru_cache(maxsize=8)
+def _gear(preset_name: str):
+    from gearpd_jax.gear.torsional import preset  # noqa: PLC0415
+
+    return preset(preset_name).gear
 
 
 def _rerun_batch_settings(settings: dict) -> tuple[dict, int]:
@@ -568,7 +745,7 @@ def _batch_task(item, *, problem: DesignProblem, designs, settings: dict, extra:
     x = designs[j]
     try:
         ev = evaluate_speeds(spec, points, *x[:4], batch=one, devices=1,
-                             rolling_friction=x[4] if len(x) > 4 else None)
+                             rolling_friction=x[4] if len(x) > 4 else None, rest=x[5:])
     except FloatingPointError as e:
         return {"error": str(e)}
     centre = j == 0

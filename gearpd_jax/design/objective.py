@@ -1,8 +1,12 @@
 """The design relaxation and the design objective.
 
 Design variables (physical units of the CLI): particle diameter ``d`` (mm), filling rate ``ψ``,
-restitution ``e`` and, optionally, sliding friction ``μ`` and rolling friction ``μ_r`` (a design
-point ``x = (d, ψ, e[, μ[, μ_r]])``, :func:`design_tuple`). Bounds (:data:`BOUNDS`) are handled by
+restitution ``e`` and, optionally, sliding friction ``μ``, rolling friction ``μ_r``, particle
+density ``ρ`` (kg/m³; Young's modulus and Poisson ratio stay those of the configuration's
+material), and the hole: its diameter ``D_h``, depth ``L_h`` and pitch radius ``R_p`` (mm) — a
+design point ``x = (d, ψ, e[, μ[, μ_r[, ρ[, D_h[, L_h[, R_p]]]]]])`` (:data:`VARIABLES` in order,
+:func:`design_tuple`; :meth:`DesignSpec.point` fills the entries before the last one given from
+the configuration). Bounds (:data:`BOUNDS`) are handled by
 the logistic transform ``x = lo + (hi - lo) σ(u)``, ``u ∈ ℝ`` (:func:`to_physical`,
 :func:`to_unconstrained`): the optimiser works on ``u``, every ``u`` is a feasible design.
 
@@ -64,17 +68,32 @@ from gearpd_jax.simulation import (
 )
 from gearpd_jax.steady import cycle_time, per_cycle_series, revolution_cycles, stationarity
 
-#: Bounds of the design variables (physical units: mm, -, -, -).
+#: Bounds of the design variables (physical units: diameter, hole_diameter, hole_depth and
+#: pitch_radius in mm, density in kg/m³, the rest dimensionless). Density: from aluminium-like
+#: (2 000) to tungsten alloy (19 000); the hole's depth at most the paper gear's face width
+#: (30 mm). The hole's rim constraints on the gear are :func:`gearpd_jax.design.goals.rim_limits`.
 BOUNDS = {
     "diameter": (1.0, 9.0),
     "fill": (0.2, 0.95),
     "restitution": (0.3, 0.95),
     "friction": (0.0, 1.0),
     "rolling_friction": (0.0, 0.1),
+    "density": (2000.0, 19000.0),
+    "hole_diameter": (6.0, 40.0),
+    "hole_depth": (6.0, 30.0),
+    "pitch_radius": (15.0, 50.0),
 }
 VARIABLES = tuple(BOUNDS)
-#: Position of each design variable in a design point x = (d_mm, fill, e[, mu]).
+#: Position of each design variable in a design point x = (d_mm, fill, e[, mu[, …]]).
 INDEX = {name: k for k, name in enumerate(VARIABLES)}
+#: The SimulationConfig field each design variable sets (same units).
+CONFIG_FIELD = {"diameter": "diameter_mm", "fill": "fill", "restitution": "restitution",
+                "friction": "friction", "rolling_friction": "rolling_friction",
+                "density": "density", "hole_diameter": "hole_diameter_mm",
+                "hole_depth": "hole_depth_mm", "pitch_radius": "hole_radius_mm"}
+#: The design entries that change the hole (the packing and the pair-list box then follow
+#: the stencil's smallest and largest hole, :func:`prepare`).
+HOLE_VARIABLES = ("hole_diameter", "hole_depth", "pitch_radius")
 
 
 def to_physical(u, name):
@@ -93,13 +112,19 @@ def to_unconstrained(x, name):
     return jnp.log(p) - jnp.log1p(-p)
 
 
-def validate_design(diameter_mm, fill, restitution, friction=None, rolling_friction=None):
-    """``ValueError`` naming the first design variable outside its bounds."""
-    if rolling_friction is not None and friction is None:
-        raise ValueError("rolling_friction: a design with rolling friction also gives the sliding "
-                         "friction (x = (d, ψ, e, μ, μ_r))")
-    for name, v in (("diameter", diameter_mm), ("fill", fill), ("restitution", restitution),
-                    ("friction", friction), ("rolling_friction", rolling_friction)):
+def validate_design(*x) -> None:
+    """``ValueError`` naming the first design variable of ``x = (d, ψ, e[, μ[, …]])`` (in
+    :data:`VARIABLES` order; ``None`` entries skipped, but not before a given one) outside its
+    bounds."""
+    if len(x) > len(VARIABLES):
+        raise ValueError(f"design: {len(x)} entries, at most {len(VARIABLES)} ({VARIABLES})")
+    given = [k for k, v in enumerate(x) if v is not None]
+    last = given[-1] if given else -1
+    for k in range(last):
+        if x[k] is None:
+            raise ValueError(f"{VARIABLES[last]}: a design with {VARIABLES[last]} also gives "
+                             f"{VARIABLES[k]} (x = {VARIABLES[:last + 1]}, in this order)")
+    for name, v in zip(VARIABLES, x):
         if v is None:
             continue
         lo, hi = BOUNDS[name]
@@ -107,15 +132,19 @@ def validate_design(diameter_mm, fill, restitution, friction=None, rolling_frict
             raise ValueError(f"{name}: {v!r} is outside the design bounds [{lo}, {hi}]")
 
 
-def design_tuple(diameter_mm, fill, restitution, friction=None, rolling_friction=None) -> tuple:
-    """The design point ``x = (d_mm, ψ, e[, μ[, μ_r]])`` (:data:`INDEX`)."""
-    validate_design(diameter_mm, fill, restitution, friction, rolling_friction)
-    x: tuple = (diameter_mm, fill, restitution)
-    if friction is not None:
-        x += (friction,)
-    if rolling_friction is not None:
-        x += (rolling_friction,)
+def design_tuple(*x) -> tuple:
+    """The design point ``x = (d_mm, ψ, e[, μ[, …]])`` (:data:`INDEX`) without trailing
+    ``None`` entries, validated (:func:`validate_design`)."""
+    validate_design(*x)
+    x = tuple(x)
+    while x and x[-1] is None:
+        x = x[:-1]
     return x
+
+
+def design_dict(x) -> dict:
+    """``{name: value}`` of a design point (:data:`VARIABLES` order)."""
+    return {name: float(v) for name, v in zip(VARIABLES, x)}
 
 
 def stderr_of_mean(a) -> float:
@@ -235,18 +264,33 @@ class DesignSpec:
             raise ValueError("mix: the design path has one diameter per design; run mixed beds "
                              "with simulate / gearpd cases")
 
-    def base_config(self, diameter_mm, fill, restitution, friction=None,
-                    rolling_friction=None) -> SimulationConfig:
+    def base_config(self, diameter_mm, fill, restitution, *rest) -> SimulationConfig:
+        """The SimulationConfig of design ``(d, ψ, e[, μ[, …]])`` (:data:`CONFIG_FIELD`: each
+        entry given replaces the configuration's value) at the spec's operating point."""
         kw = dict(self.config)
-        if friction is not None:
-            kw["friction"] = friction
-        if rolling_friction is not None:
-            kw["rolling_friction"] = rolling_friction
+        for name, v in zip(VARIABLES[3:], rest):
+            if v is not None:
+                kw[CONFIG_FIELD[name]] = float(v)
         return SimulationConfig(diameter_mm=float(diameter_mm), fill=float(fill),
                                 restitution=float(restitution), rpm=float(self.rpm),
                                 load_class=int(self.load_class), excitation=self.excitation,
                                 settle=self.settle if isinstance(self.settle, str)
                                 else float(self.settle), duration=float(self.duration), **kw)
+
+    def point(self, design: dict) -> tuple:
+        """The design point ``x`` of ``{name: value}`` (:data:`VARIABLES`): up to the last
+        variable ``design`` names (d, ψ, e at least), the entries it does not name taken from
+        the configuration (d, ψ, e: 3 mm, 0.6, 0.7) (``ValueError`` naming an unknown
+        variable; the point is validated)."""
+        unknown = [k for k in design if k not in INDEX]
+        if unknown:
+            raise ValueError(f"vary: unknown design variable {unknown[0]!r}; expected {VARIABLES}")
+        last = max([2] + [INDEX[k] for k in design])  # d, ψ, e at least
+        cfg = self.base_config(design.get("diameter", 3.0), design.get("fill", 0.6),
+                               design.get("restitution", 0.7))
+        x = tuple(float(design[n]) if n in design else float(getattr(cfg, CONFIG_FIELD[n]))
+                  for n in VARIABLES[:last + 1])
+        return design_tuple(*x)
 
     @property
     def mesh_period(self) -> float:
@@ -400,16 +444,24 @@ def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: flo
     if dt is not None:
         cfg = cfg.replace(dt=float(dt))
     hole_r, depth = cfg.hole_diameter_mm * 0.5e-3, cfg.hole_depth_mm * 1e-3
-    counts = [float(continuous_count(x[0] * 1e-3, x[1], hole_r, depth, cfg.count_fraction)) for x in designs]
+    holes = [_hole_m(x, hole_r, depth) for x in designs]
+    counts = [float(continuous_count(x[0] * 1e-3, x[1], *h, cfg.count_fraction))
+              for x, h in zip(designs, holes)]
     need = max(slots_for(c) for c in counts)
     explicit = n_slots is not None
     n_slots = need if n_slots is None else int(n_slots)
     if n_slots < need:
         raise ValueError(f"n_slots: {n_slots} is fewer than the {need} slots the designs need")
     # Packing radius: the centre's plus a margin (so a stencil around it shares the packing),
-    # or the largest design's when that is bigger.
+    # or the largest design's when that is bigger; the packing's hole likewise the centre's
+    # less the margin, or the smallest design's (every design's hole then holds the packing).
     r_pack = max(max(x[0] for x in designs) * 0.5e-3, d0 * 0.5e-3 * (1 + r_margin))
-    pos, n_cap = _packings(n_slots, r_pack, hole_r, depth, tuple(spec.seeds), explicit)
+    pack_r, pack_depth = hole_r, depth
+    if len(designs[0]) > INDEX["hole_diameter"]:
+        pack_r = min(min(h[0] for h in holes), hole_r * (1 - r_margin))
+    if len(designs[0]) > INDEX["hole_depth"]:
+        pack_depth = min(min(h[1] for h in holes), depth * (1 - r_margin))
+    pos, n_cap = _packings(n_slots, r_pack, pack_r, pack_depth, tuple(spec.seeds), explicit)
     n_slots = pos.shape[1]
     # Rolling resistance is a static switch of the contact law (on when μ_r > 0): on for the
     # whole stencil when any design has μ_r > 0 (a design at μ_r = 0 then has a zero torque).
@@ -417,6 +469,12 @@ def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: flo
     model = _template_model(cfg if cfg.rolling_friction > 0 or mu_r <= 0
                             else cfg.replace(rolling_friction=mu_r), n_slots, table_dt)
     model = dataclasses.replace(model, r_max=r_pack)
+    if len(designs[0]) > INDEX["hole_diameter"]:
+        # the pair-list box holds the stencil's largest hole (the build's margin: one cutoff)
+        big_r, big_depth = max(h[0] for h in holes), max(h[1] for h in holes)
+        margin = model.cutoff
+        model = dataclasses.replace(model, box=(2 * big_r + 2 * margin, 2 * big_r + 2 * margin,
+                                                big_depth + 2 * margin))
     if rebuild_every is not None:
         model = dataclasses.replace(model, rebuild_every=int(rebuild_every))
     pairs = allocate_pairs(model, pos[0], extra_capacity=extra_capacity, min_per_particle=10)
@@ -433,30 +491,64 @@ def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: flo
                     resolve_backend(model))
 
 
-def effective_count(prep: Prepared, diameter_m, fill):
-    """The continuous count of the relaxation, capped at ``prep.n_cap`` (differentiable)."""
-    n = continuous_count(diameter_m, fill, prep.hole_radius, prep.hole_depth, prep.bed_fraction)
+def _hole_m(x, hole_radius: float, hole_depth: float) -> tuple:
+    """(radius, depth) of design ``x``'s hole, m: its ``hole_diameter`` / ``hole_depth``
+    entries where it has them, else the given ones (arrays or floats)."""
+    r = x[INDEX["hole_diameter"]] * 0.5e-3 if len(x) > INDEX["hole_diameter"] else hole_radius
+    depth = x[INDEX["hole_depth"]] * 1e-3 if len(x) > INDEX["hole_depth"] else hole_depth
+    return r, depth
+
+
+def design_hole(prep: Prepared, x) -> tuple:
+    """(radius, depth) of design ``x``'s hole, m (the preparation's when ``x`` does not set it)."""
+    return _hole_m(x, prep.hole_radius, prep.hole_depth)
+
+
+def effective_count(prep: Prepared, diameter_m, fill, hole=None):
+    """The continuous count of the relaxation, capped at ``prep.n_cap`` (differentiable);
+    ``hole``: the design's (radius, depth), m (default: the preparation's)."""
+    hole_r, depth = hole if hole is not None else (prep.hole_radius, prep.hole_depth)
+    n = continuous_count(diameter_m, fill, hole_r, depth, prep.bed_fraction)
     return n if math.isinf(prep.n_cap) else jnp.minimum(n, prep.n_cap)
 
 
 def design_model(prep: Prepared, x, angle):
-    """The Model of design ``x = (d_mm, fill, e[, mu])`` (arrays, differentiable) in the hole at
-    ``angle``; radius d/2, occupancy from the continuous count (capped, see :func:`prepare`)."""
+    """The Model of design ``x = (d_mm, fill, e[, μ[, …]])`` (arrays, differentiable) in the hole
+    at ``angle``; radius d/2, occupancy from the continuous count in the design's hole (capped,
+    see :func:`prepare`); density, hole diameter, depth and pitch radius where ``x`` has them.
+
+    The gear's mesh excitation is the preparation's (its torsional model holds the centre
+    design's holes: the gear's inertia without the holes changes by a fraction of a percent
+    over a finite-difference stencil of the hole, which the stencil's derivative ignores)."""
     base = prep.model
     n = base.n
     dtype = base.radius.dtype
     # the design vector may be float64 (the host's) while the model is float32: cast, so that no
     # leaf of the member's Model or State is promoted (the rollout's carry keeps its types)
     d = jnp.asarray(x[0], dtype) * 1e-3
-    n_cont = effective_count(prep, d, jnp.asarray(x[1], dtype))
+    cast = lambda v: jnp.asarray(v, dtype)  # noqa: E731
+    hole = design_hole(prep, [cast(v) for v in x])
+    n_cont = effective_count(prep, d, jnp.asarray(x[1], dtype), hole)
     radius = jnp.full((n,), 0.5, dtype) * d
     model = eqx.tree_at(lambda mm: (mm.radius, mm.restitution, mm.cavity.angle),
                         base, (radius, jnp.asarray(x[2], dtype), jnp.asarray(angle, dtype)))
     model = dataclasses.replace(model, occupancy=slot_weights(n_cont, n).astype(dtype))
-    if len(x) > 3:
-        model = eqx.tree_at(lambda mm: mm.friction, model, jnp.asarray(x[3], dtype))
-    if len(x) > 4:
-        model = eqx.tree_at(lambda mm: mm.rolling_friction, model, jnp.asarray(x[4], dtype))
+    if len(x) > INDEX["friction"]:
+        model = eqx.tree_at(lambda mm: mm.friction, model, cast(x[INDEX["friction"]]))
+    if len(x) > INDEX["rolling_friction"]:
+        model = eqx.tree_at(lambda mm: mm.rolling_friction, model,
+                            cast(x[INDEX["rolling_friction"]]))
+    if len(x) > INDEX["density"]:
+        rho = cast(x[INDEX["density"]])
+        model = eqx.tree_at(lambda mm: (mm.material.density, mm.wall_material.density), model,
+                            (rho, rho))
+    if len(x) > INDEX["hole_diameter"]:
+        model = eqx.tree_at(lambda mm: mm.cavity.radius, model, hole[0])
+    if len(x) > INDEX["hole_depth"]:
+        model = eqx.tree_at(lambda mm: mm.cavity.depth, model, hole[1])
+    if len(x) > INDEX["pitch_radius"]:
+        model = eqx.tree_at(lambda mm: mm.cavity.pitch_radius, model,
+                            cast(x[INDEX["pitch_radius"]]) * 1e-3)
     return model
 
 
@@ -673,22 +765,26 @@ def run_stencil(spec: DesignSpec, designs, n_slots=None, prep: Prepared | None =
     raise AssertionError("unreachable")
 
 
-def counts(prep: Prepared, diameter_mm, fill) -> tuple[float, float, bool]:
-    """(effective count, requested count, capped) of a design, host floats."""
-    n_req = float(continuous_count(diameter_mm * 1e-3, fill, prep.hole_radius, prep.hole_depth,
-                                   prep.bed_fraction))
+def counts(prep: Prepared, diameter_mm, fill, hole=None) -> tuple[float, float, bool]:
+    """(effective count, requested count, capped) of a design, host floats; ``hole``: the
+    design's (radius, depth), m (:func:`design_hole`; default: the preparation's)."""
+    hole_r, depth = hole if hole is not None else (prep.hole_radius, prep.hole_depth)
+    n_req = float(continuous_count(diameter_mm * 1e-3, fill, hole_r, depth, prep.bed_fraction))
     return min(n_req, prep.n_cap), n_req, n_req > prep.n_cap
 
 
 def evaluate_design(spec: DesignSpec, diameter_mm, fill, restitution, friction=None,
-                    prep: Prepared | None = None, rolling_friction=None) -> Evaluation:
-    """Ensemble objective of one design (host side: prepares, runs the vmapped ensemble)."""
-    x = design_tuple(diameter_mm, fill, restitution, friction, rolling_friction)
+                    prep: Prepared | None = None, rolling_friction=None,
+                    rest: tuple = ()) -> Evaluation:
+    """Ensemble objective of one design (host side: prepares, runs the vmapped ensemble);
+    ``rest``: the design's entries after the rolling friction (density, hole, …;
+    :data:`VARIABLES`)."""
+    x = design_tuple(diameter_mm, fill, restitution, friction, rolling_friction, *rest)
     win: list = []
     prep, (tot,) = run_stencil(spec, [x], prep=prep, windows=win)
     st = window_stationarity(prep, win[0])
     tot = np.asarray(tot)
-    n_eff, n_req, capped = counts(prep, diameter_mm, fill)
+    n_eff, n_req, capped = counts(prep, diameter_mm, fill, design_hole(prep, x))
     mean = float(tot.mean())
     se = stderr_of_mean(tot)
     return Evaluation(x, float(per_cycle(prep, mean)), float(per_cycle(prep, se)), mean,

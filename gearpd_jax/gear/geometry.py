@@ -183,6 +183,20 @@ class GearPair(eqx.Module):
                 f"({rf!r} m)"
             )
 
+    def hole_ligaments(self, diameter=None, pitch_radius=None) -> dict[str, float]:
+        """The driven gear's material left around its lightening holes, m (host floats):
+        ``bore`` from the hole to the shaft bore (r_p − D/2 − r_bore), ``root`` from the hole
+        to the root circle (r_f − r_p − D/2) and ``neighbour`` between two adjacent holes
+        (2 r_p sin(π / n_holes) − D; ``inf`` for fewer than two holes); ``diameter`` and
+        ``pitch_radius`` (m) default to the gear's."""
+        d = float(self.hole_diameter if diameter is None else diameter)
+        rp = float(self.hole_pitch_radius if pitch_radius is None else pitch_radius)
+        rf = float(self.root_radii()[1])
+        between = (2 * rp * math.sin(math.pi / self.n_holes) - d if self.n_holes > 1
+                   else math.inf)
+        return {"bore": rp - 0.5 * d - float(self.bore_radius), "root": rf - rp - 0.5 * d,
+                "neighbour": between}
+
     def with_holes(self, diameter=None, pitch_radius=None, depth=None) -> GearPair:
         """A copy with the driven gear's lightening holes changed (m; ``None`` keeps a value).
 
