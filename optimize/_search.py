@@ -299,8 +299,11 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
         # Standard error of the objective at the best design: an ensemble evaluation (the
         # estimators without one differentiate the one-point dissipation only).
         xb = point(best[1])
-        ev = evaluate_design(problem.spec, *xb[:4], **_rolling(xb[4] if len(xb) > 4 else None),
-                             **({"rest": xb[5:]} if len(xb) > 5 else {}))
+        more: dict = dict(_rolling(xb[4] if len(xb) > 4 else None))
+        if len(xb) > 5:
+            more["rest"] = tuple(xb[5:])
+        d_b, f_b, e_b = xb[:3]
+        ev = evaluate_design(problem.spec, d_b, f_b, e_b, xb[3] if len(xb) > 3 else None, **more)
         total_cost += 1.0
         best_value, best_se = ev.dissipated_per_cycle_J, ev.stderr_per_cycle_J
         n_best = float(ev.n_particles)

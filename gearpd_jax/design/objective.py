@@ -445,7 +445,7 @@ def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: flo
         cfg = cfg.replace(dt=float(dt))
     hole_r, depth = cfg.hole_diameter_mm * 0.5e-3, cfg.hole_depth_mm * 1e-3
     holes = [_hole_m(x, hole_r, depth) for x in designs]
-    counts = [float(continuous_count(x[0] * 1e-3, x[1], *h, cfg.count_fraction))
+    counts = [float(continuous_count(x[0] * 1e-3, x[1], h[0], h[1], cfg.count_fraction))
               for x, h in zip(designs, holes)]
     need = max(slots_for(c) for c in counts)
     explicit = n_slots is not None
