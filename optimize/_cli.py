@@ -22,7 +22,9 @@ from gearpd_jax.config import settle_arg
 from gearpd_jax.outputs import check_out_dir, check_plot_path
 
 VARY = ("diameter", "fill", "restitution", "friction", "rolling_friction", "density",
-        "hole_diameter", "hole_depth", "pitch_radius")
+        "hole_diameter", "hole_depth", "pitch_radius", "diameter2", "mix")
+#: A two-size bed's entries: design entries (fixed unless varied) whenever given.
+MIXED = {"diameter2": "--diameter2-mm", "mix": "--mix"}
 #: The design variables (beyond d, ψ, e, μ, μ_r) whose start / fixed value is an option, with
 #: the SimulationConfig field it sets (gearpd_jax.design.objective.CONFIG_FIELD).
 EXTRA = {"density": ("--density", "density"), "hole_diameter": ("--hole-diameter-mm", "hole_diameter_mm"),
@@ -61,8 +63,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--vary", default="diameter",
                    help="comma list of design variables to optimise: diameter,fill,restitution"
                         "[,friction][,rolling_friction][,density][,hole_diameter][,hole_depth]"
-                        "[,pitch_radius] (default diameter; the hole's variables keep "
-                        "--min-rim-mm of gear material around the hole)")
+                        "[,pitch_radius][,diameter2][,mix] (default diameter; the hole's "
+                        "variables keep --min-rim-mm of gear material around the hole; "
+                        "diameter2 and mix: a two-size bed, --diameter2-mm and --mix)")
     p.add_argument("--min-rim-mm", type=float, default=None, metavar="MM",
                    help="when the hole is varied: the least gear material between a hole and "
                         "the bore, the root circle and the next hole, mm (default: one module, "
@@ -132,6 +135,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--hole-radius-mm", type=float, default=None,
                    help="start / fixed pitch radius of the hole centre, mm, within 15–50 when "
                         "varied as pitch_radius (default 30)")
+    p.add_argument("--diameter2-mm", type=float, default=None,
+                   help="a two-size bed: start / fixed second diameter, mm, within 1–9 (needed "
+                        "with --mix or --vary …,diameter2,mix)")
+    p.add_argument("--mix", type=float, default=None,
+                   help="a two-size bed: start / fixed number fraction of the --diameter2-mm "
+                        "spheres, within 0–0.95 (default 0.5 when mix is varied)")
     p.add_argument("--density", type=float, default=None, metavar="KG_M3",
                    help="start / fixed particle density, kg/m³, within 2 000–19 000 when varied "
                         "(Young's modulus and Poisson ratio stay the --material's; default: "
@@ -265,10 +274,26 @@ def run(args) -> dict:
             if not lo <= start[v] <= hi:
                 raise ValueError(f"{flag}: {start[v]:g} is outside the design bounds [{lo:g}, "
                                  f"{hi:g}] of {v}")
-    if args.compare_bruteforce and any(v in EXTRA for v in vary):
+    mix = getattr(args, "mix", None)
+    if "mix" in vary and mix is None:
+        mix = 0.5
+    d2 = getattr(args, "diameter2_mm", None)
+    if (mix is not None or "diameter2" in vary) and d2 is None:
+        raise ValueError("--diameter2-mm: a two-size bed (--mix, --vary …,diameter2,mix) needs "
+                         "the second diameter")
+    if d2 is not None:
+        start["diameter2"] = d2
+        start["mix"] = 0.5 if mix is None else mix
+        for v, flag in MIXED.items():
+            lo, hi = BOUNDS[v]
+            if not lo <= start[v] <= hi:
+                raise ValueError(f"{flag}: {start[v]:g} is outside the design bounds [{lo:g}, "
+                                 f"{hi:g}] of {v}")
+    beyond = [v for v in vary if v in EXTRA or v in MIXED] or (["a two-size bed"] if d2 else [])
+    if args.compare_bruteforce and beyond:
         raise ValueError("--compare-bruteforce: the grid spans --grid-mm × --grid-fill × "
-                         "--grid-restitution at the fixed material and hole; a search over "
-                         f"{', '.join(v for v in vary if v in EXTRA)} has no grid to compare with")
+                         "--grid-restitution of one-size beds at the fixed material and hole; a "
+                         f"search over {', '.join(beyond)} has no grid to compare with")
     try:
         problem.check_design(start, "--fill")
     except ValueError as e:  # the hole's variables by their options
@@ -381,9 +406,9 @@ def _run(args, spec, problem, start, vary, grid, grid_fill, grid_rest, opts, tar
         out["optimum"]["friction"] = res.design.get("friction", args.friction)
     if rolling is not None:
         out["optimum"]["rolling_friction"] = res.design.get("rolling_friction", rolling)
-    for v in EXTRA:
+    for v in (*EXTRA, *MIXED):
         if v in res.design:
-            out["optimum"][v if v == "density" else f"{v}_mm"] = res.design[v]
+            out["optimum"][v if v in ("density", "mix") else f"{v}_mm"] = res.design[v]
     if target is not None:  # the optimum's figure from an ensemble that meets the target
         from gearpd_jax.design.objective import evaluate_to_target
 

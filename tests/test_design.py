@@ -235,3 +235,43 @@ def test_density_and_hole_designs_equal_simulate_runs():
         D.validate_design(*x0[:5], None, 12.0)
     assert spec.point({"diameter": 4.0, "fill": 0.5, "restitution": 0.7, "pitch_radius": 33.0}) \
         == (4.0, 0.5, 0.7, 0.3, 0.0, 7850.0, 15.0, 30.0, 33.0)
+
+
+def test_two_size_designs_equal_simulate_runs():
+    """A two-size bed as design entries (diameter2, mix): in one stencil of two mixed designs
+    (4 + 2.5 mm, X 0.5 and 4 + 3 mm, X 0.25, each with integer counts n₁, n₂), each design's
+    per-seed dissipation equals ``simulate`` of its two-size configuration started from the
+    stencil's packing (the first n₁ slots of the first group, the first n₂ of the second)."""
+    spec = D.DesignSpec(rpm=600.0, excitation="sine", seeds=(0, 1), settle=1.5e-3,
+                        duration=1e-3, config={"sine_accel": 1000.0, "hole_diameter_mm": 12.0,
+                                               "hole_depth_mm": 12.0})
+
+    def fill_for(n, d2, mix):
+        return n / float(D.mixed_continuous_count(4e-3, d2 * 1e-3, mix, 1.0, 6e-3, 12e-3, 0.6))
+
+    base = {"diameter": 4.0, "restitution": 0.7}
+    x0 = spec.point({**base, "fill": fill_for(8, 2.5, 0.5), "diameter2": 2.5, "mix": 0.5})
+    x1 = spec.point({**base, "fill": fill_for(8, 3.0, 0.25), "diameter2": 3.0, "mix": 0.25})
+    assert len(x0) == len(D.VARIABLES) and x0[5:9] == (7850.0, 12.0, 12.0, 30.0)
+    prep, tots = D.run_stencil(spec, [x0, x1])
+    s1 = prep.first_slots
+    assert (s1, prep.model.n) == (7, 12)  # n₁ = 4 and 6: 7 slots; n₂ = 4 and 2: 5 slots
+    radius = np.asarray(D.design_model(prep, jnp.asarray(x1), 0.0).radius)
+    np.testing.assert_allclose(radius, np.r_[np.full(s1, 2e-3), np.full(5, 1.5e-3)])
+    for x, tot, (n1, n2) in ((x0, tots[0], (4, 4)), (x1, tots[1], (6, 2))):
+        assert D.design_counts(prep, x) == (pytest.approx(8.0), pytest.approx(8.0), False)
+        for s in range(2):
+            cfg = spec.base_config(*x).replace(seed=s, settle=float(prep.settle_s),
+                                               duration=float(prep.measured_time),
+                                               dt=float(prep.model.dt))
+            assert cfg.mixed and gp.simulation.bed_counts(cfg) == (n1, n2)
+            p0 = np.concatenate([np.asarray(prep.pos[s][:n1]),
+                                 np.asarray(prep.pos[s][s1:s1 + n2])])
+            sm = gp.simulate(cfg, progress=False, log=lambda m: None,
+                             rebuild_every=prep.model.rebuild_every,
+                             start={"pos": p0, "vel": np.zeros_like(p0),
+                                    "angvel": np.zeros_like(p0)}).summary
+            assert sm["n_particles"] == n1 + n2
+            assert float(tot[s]) == pytest.approx(sm["dissipated_J"]["total"], rel=1e-9)
+    with pytest.raises(ValueError, match="^diameter2: a design with mix needs"):
+        spec.point({**base, "fill": 0.3, "mix": 0.5})

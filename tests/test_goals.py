@@ -427,3 +427,17 @@ def test_search_over_the_hole_stays_feasible_and_reaches_the_rim_vertex():
         lig = prob.ligaments(D.design_dict(x))
         assert min(lig["bore"], lig["root"], lig["neighbour"]) >= 4.5 - 1e-9
     assert res.value == pytest.approx(res.design["hole_diameter"] + res.design["pitch_radius"])
+
+
+def test_two_size_bed_mass_is_the_bulk_beds():
+    """On the bulk count rule a two-size bed of the fill's count weighs ψ φ_bed V ρ whatever its
+    sizes and mix; its mass is n₁ m₁ + n₂ m₂ with n₂ = X n."""
+    prob = G.DesignProblem(SPEC)
+    for d2, mix, fill in ((2.5, 0.5, 0.3), (3.0, 0.25, 0.4), (1.5, 0.9, 0.5)):
+        x = SPEC.point({"diameter": 4.0, "fill": fill, "restitution": 0.7, "diameter2": d2,
+                        "mix": mix})
+        n = float(D.mixed_continuous_count(4e-3, d2 * 1e-3, mix, fill, 5e-3, 10e-3, 0.6))
+        assert prob.added_mass_g(x, n) == pytest.approx(prob.mass_at_fill(fill, x))
+        n2 = 10.0 * mix
+        assert prob.added_mass_g(x, 10.0) == pytest.approx(
+            1e3 * 7850.0 * math.pi * ((10.0 - n2) * 4e-3**3 + n2 * (d2 * 1e-3) ** 3) / 6)

@@ -544,3 +544,36 @@ def test_cli_density_and_hole_variables_reach_the_search(monkeypatch, capsys):
                         (["--compare-bruteforce"], "--compare-bruteforce")):
         assert optimize_main(base + extra) == 2, extra
         assert f"error: {flag}:" in capsys.readouterr().err, extra
+
+
+def test_cli_two_size_bed_reaches_the_search(monkeypatch, capsys):
+    """``--diameter2-mm`` and ``--mix`` make a two-size design (fixed unless varied): the
+    estimator sees the full design point; mix without the second diameter is refused."""
+    seen = []
+
+    def spy(name, spec, x, vary, **_):
+        import numpy as np
+
+        seen.append((tuple(x), tuple(vary)))
+        return GradientEstimate(1e-3, np.zeros(len(vary)), np.full(len(vary), 1e-9), 5.0, name,
+                                tuple(vary), value_stderr=1e-5, n_particles=20.0)
+
+    monkeypatch.setattr(search_mod, "estimate_gradient", spy)
+    base = ["--excitation", "sine", "--seeds", "2", "--no-progress", "--json", "--steps", "1",
+            "--diameter-mm", "5"]
+    assert optimize_main(base + ["--vary", "diameter2,mix", "--diameter2-mm", "3"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert seen[0][0] == pytest.approx((5.0, 0.6, 0.7, 0.3, 0.0, 7850.0, 15.0, 30.0, 30.0, 3.0,
+                                        0.5), rel=1e-12)  # the box coordinate's round trip
+    assert seen[0][1] == ("diameter2", "mix")
+    assert out["optimum"]["diameter2_mm"] == pytest.approx(3.0)
+    assert out["optimum"]["mix"] == pytest.approx(0.5)
+    assert optimize_main(base + ["--mix", "0.3", "--diameter2-mm", "2"]) == 0  # fixed, d varied
+    assert seen[-1] == ((5.0, 0.6, 0.7, 0.3, 0.0, 7850.0, 15.0, 30.0, 30.0, 2.0, 0.3),
+                        ("diameter",))
+    capsys.readouterr()
+    for extra, flag in ((["--mix", "0.3"], "--diameter2-mm"),
+                        (["--diameter2-mm", "12"], "--diameter2-mm"),
+                        (["--diameter2-mm", "3", "--compare-bruteforce"], "--compare-bruteforce")):
+        assert optimize_main(base + extra) == 2, extra
+        assert f"error: {flag}:" in capsys.readouterr().err, extra

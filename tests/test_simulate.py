@@ -91,5 +91,5 @@ def test_two_size_bed_runs_with_the_smaller_spheres_step_and_closes_its_energy_b
         small, gp.simulation.characteristic_speed(small))[0], rel=1e-12)
     assert s["collisions"]["particle_particle"] + s["collisions"]["particle_wall"] > 0
     assert s["energy_balance_rel_error"] < 1e-2
-    with pytest.raises(ValueError, match="^mix: the design path"):
+    with pytest.raises(ValueError, match="^mix: a two-size bed is a design of its own"):
         gp.design.DesignSpec(config={"diameter2_mm": 3.0, "mix": 0.5})

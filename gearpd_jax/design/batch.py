@@ -54,13 +54,13 @@ from gearpd_jax.design.objective import (
     Evaluation,
     Prepared,
     check_bad,
-    counts,
-    design_hole,
+    design_counts,
     design_tuple,
     member_dissipation,
     neutral,
     pilot_settle,
     prepare,
+    template_config,
     window_stationarity,
 )
 from gearpd_jax.rollout import resolve_backend
@@ -99,7 +99,7 @@ def speed_settings(spec: DesignSpec, rpms, design) -> dict:
     rpms = list(rpms)
     if not rpms:
         raise ValueError("rpm: no speed given")
-    cfgs = [_spec_at(spec, r).base_config(*design) for r in rpms]
+    cfgs = [template_config(_spec_at(spec, r).base_config(*design), design) for r in rpms]
     dts = [c.dt if c.dt is not None else time_step_bounds(c, characteristic_speed(c))[0] for c in cfgs]
     dt = min(dts)
     cadence = min(build(c.replace(excitation="none" if c.excitation == "gear" else c.excitation, dt=dt),
@@ -414,7 +414,7 @@ def evaluate_speeds(spec: DesignSpec, rpms, diameter_mm, fill, restitution, fric
         gs = g.reshape(r_n, s_n, h_n, len(vary)).sum(axis=2)
         gp = gs.mean(axis=1) * scale[:, None]
         gse = _se(gs, 1) * scale[:, None]
-    n_eff, n_req, capped = counts(prep, x[0], x[1], design_hole(prep, x))
+    n_eff, n_req, capped = design_counts(prep, x)
     steady = carrier_steady = win_seed = cw = None
     if grad is None:  # the window's stationarity per speed (the seeds' mean series)
         win_seed = win.reshape(r_n, s_n, h_n, -1).sum(axis=2)

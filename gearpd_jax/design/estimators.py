@@ -57,8 +57,7 @@ from gearpd_jax.design.objective import (
     DesignSpec,
     Prepared,
     check_bad,
-    counts,
-    design_hole,
+    design_counts,
     design_model,
     ensemble_dissipation,
     jitted_ensemble,
@@ -111,7 +110,7 @@ class GradientEstimate(NamedTuple):
 def _capped(prep: Prepared, x) -> bool:
     if not math.isfinite(getattr(prep, "n_cap", math.inf)):  # every count of the stencil packs
         return False
-    return bool(counts(prep, float(x[0]), float(x[1]), design_hole(prep, x))[2])
+    return bool(design_counts(prep, x)[2])
 
 
 def _design_tuple(x):

@@ -66,8 +66,7 @@ from gearpd_jax.design.objective import (
     HOLE_VARIABLES,
     RERUN_EXTRA_CAPACITY,
     DesignSpec,
-    counts,
-    design_hole,
+    design_counts,
     per_cycle,
     rerun_cadence,
     run_stencil,
@@ -213,10 +212,15 @@ class DesignProblem:
 
     def added_mass_g(self, design, n_particles: float) -> float:
         """Mass of ``n_particles`` spheres of ``design`` (a diameter in mm, a point ``x`` or a
-        ``{name: value}`` dict; its density where it has one) in every hole, g."""
+        ``{name: value}`` dict; its density where it has one; a two-size bed: n₂ = X n spheres
+        of the second diameter) in every hole, g."""
         cfg = self._config(design)
-        return (1e3 * self.spec.holes * n_particles * cfg.density * math.pi
-                * (cfg.diameter_mm * 1e-3) ** 3 / 6)
+        v1 = math.pi * (cfg.diameter_mm * 1e-3) ** 3 / 6
+        vol = n_particles * v1
+        if cfg.mixed:
+            v2 = math.pi * (cfg.second_diameter_mm * 1e-3) ** 3 / 6
+            vol = n_particles * ((1.0 - cfg.mix) * v1 + cfg.mix * v2)
+        return 1e3 * self.spec.holes * vol * cfg.density
 
     def fill_bounds(self, design=None) -> tuple[float, float]:
         """The filling rate's bounds under the mass budget at ``design``'s hole and density
@@ -412,7 +416,7 @@ class DesignProblem:
     # -- the one-point dissipation path -------------------------------------------------------
     def _plain_design(self, prep, x, tot) -> tuple:
         """(values (S,), capped, count) of design ``x`` from its per-seed totals."""
-        n_eff, _, capped = counts(prep, x[0], x[1], design_hole(prep, x))
+        n_eff, _, capped = design_counts(prep, x)
         vals = self._values(np.asarray(per_cycle(prep, np.asarray(tot))), None, None, None,
                             self.added_mass_g(x, n_eff))
         return vals, capped, n_eff

@@ -3,8 +3,9 @@
 Design variables (physical units of the CLI): particle diameter ``d`` (mm), filling rate ``ψ``,
 restitution ``e`` and, optionally, sliding friction ``μ``, rolling friction ``μ_r``, particle
 density ``ρ`` (kg/m³; Young's modulus and Poisson ratio stay those of the configuration's
-material), and the hole: its diameter ``D_h``, depth ``L_h`` and pitch radius ``R_p`` (mm) — a
-design point ``x = (d, ψ, e[, μ[, μ_r[, ρ[, D_h[, L_h[, R_p]]]]]])`` (:data:`VARIABLES` in order,
+material), the hole: its diameter ``D_h``, depth ``L_h`` and pitch radius ``R_p`` (mm), and a
+two-size bed: a second diameter ``d₂`` (mm) and its number fraction ``X`` — a design point
+``x = (d, ψ, e[, μ[, μ_r[, ρ[, D_h[, L_h[, R_p[, d₂[, X]]]]]]]]])`` (:data:`VARIABLES` in order,
 :func:`design_tuple`; :meth:`DesignSpec.point` fills the entries before the last one given from
 the configuration). Bounds (:data:`BOUNDS`) are handled by
 the logistic transform ``x = lo + (hi - lo) σ(u)``, ``u ∈ ℝ`` (:func:`to_physical`,
@@ -32,6 +33,16 @@ Properties and limits:
 * the initial positions are constants of the design (generated at the largest radius of a
   finite-difference stencil so that no stencil point starts overlapped): gradients are at a fixed
   initial packing, and the settling phase removes the packing's memory in the ensemble mean.
+
+Two-size beds (a point with ``d₂`` and ``X``): the bed's solid volume ψ φ_bed V is shared as
+``n₁ v₁ + n₂ v₂`` with ``n₂ = X (n₁ + n₂)`` (the count rule of
+:func:`gearpd_jax.dem.packing.mixed_counts`, not rounded), so the total ``n = ψ φ_bed V /
+((1 − X) v₁ + X v₂)``; the first slots (as many as the stencil's largest ``n₁`` needs) are spheres
+of ``d``, the rest of ``d₂``, each group weighted like a one-size bed (``clip(n₁ − k, 0, 1)``,
+``clip(n₂ − k, 0, 1)``). The packing is :func:`gearpd_jax.dem.packing.mixed_packing` of the two
+groups (not nested in the counts; a bed that does not pack is refused naming ``fill``: there is
+no count cap). Exact at integer ``n₁, n₂``: the run of those spheres (tested against
+``simulate``).
 
 Objective: energy dissipated in the particles over a measurement window after settling, per mesh
 cycle (60 / (24 rpm) s) and in total, for one hole or the gear's holes at angles ``2π k / holes``
@@ -82,6 +93,8 @@ BOUNDS = {
     "hole_diameter": (6.0, 40.0),
     "hole_depth": (6.0, 30.0),
     "pitch_radius": (15.0, 50.0),
+    "diameter2": (1.0, 9.0),
+    "mix": (0.0, 0.95),
 }
 VARIABLES = tuple(BOUNDS)
 #: Position of each design variable in a design point x = (d_mm, fill, e[, mu[, …]]).
@@ -90,10 +103,13 @@ INDEX = {name: k for k, name in enumerate(VARIABLES)}
 CONFIG_FIELD = {"diameter": "diameter_mm", "fill": "fill", "restitution": "restitution",
                 "friction": "friction", "rolling_friction": "rolling_friction",
                 "density": "density", "hole_diameter": "hole_diameter_mm",
-                "hole_depth": "hole_depth_mm", "pitch_radius": "hole_radius_mm"}
+                "hole_depth": "hole_depth_mm", "pitch_radius": "hole_radius_mm",
+                "diameter2": "diameter2_mm", "mix": "mix"}
 #: The design entries that change the hole (the packing and the pair-list box then follow
 #: the stencil's smallest and largest hole, :func:`prepare`).
 HOLE_VARIABLES = ("hole_diameter", "hole_depth", "pitch_radius")
+#: The entries of a two-size bed: the second diameter (mm) and its number fraction.
+MIXED_VARIABLES = ("diameter2", "mix")
 
 
 def to_physical(u, name):
@@ -261,8 +277,8 @@ class DesignSpec:
         if len(self.seeds) < 1:
             raise ValueError("seeds: need at least one seed")
         if self.base_config(3.0, 0.6, 0.7).mixed:  # validates the rest
-            raise ValueError("mix: the design path has one diameter per design; run mixed beds "
-                             "with simulate / gearpd cases")
+            raise ValueError("mix: a two-size bed is a design of its own: give diameter2 and "
+                             "mix as design entries (x = (…, diameter2, mix)), not in config")
 
     def base_config(self, diameter_mm, fill, restitution, *rest) -> SimulationConfig:
         """The SimulationConfig of design ``(d, ψ, e[, μ[, …]])`` (:data:`CONFIG_FIELD`: each
@@ -288,8 +304,12 @@ class DesignSpec:
         last = max([2] + [INDEX[k] for k in design])  # d, ψ, e at least
         cfg = self.base_config(design.get("diameter", 3.0), design.get("fill", 0.6),
                                design.get("restitution", 0.7))
-        x = tuple(float(design[n]) if n in design else float(getattr(cfg, CONFIG_FIELD[n]))
-                  for n in VARIABLES[:last + 1])
+        x = []
+        for n in VARIABLES[:last + 1]:
+            v = design[n] if n in design else getattr(cfg, CONFIG_FIELD[n])
+            if v is None:
+                raise ValueError(f"{n}: a design with {VARIABLES[last]} needs a {n} value")
+            x.append(float(v))
         return design_tuple(*x)
 
     @property
@@ -310,7 +330,7 @@ def _pilot(cfg: SimulationConfig) -> tuple[float, bool]:
     try:
         res = simulate(cfg, progress=False, log=msgs.append)
     except ValueError as err:
-        if not str(err).startswith("fill:"):
+        if not str(err).startswith("fill:") or cfg.mixed:  # a two-size bed has no count cap
             raise
         # The design's count does not pack: its stencil is capped at what the generator places
         # (_packings), so the pilot settles that capped bed (the first seed's densest count).
@@ -374,6 +394,7 @@ class Prepared(NamedTuple):
     cycle_s: float = math.nan
     revolution_cycles: float | None = None
     backend: Any = None  # the rollout's Backend (None: resolve_backend(model))
+    first_slots: int = 0  # a two-size bed: the slots of the first diameter (0: one size)
 
 
 @functools.lru_cache(maxsize=64)
@@ -401,6 +422,26 @@ def _packings(n_slots: int, r_pack: float, hole_r: float, depth: float, seeds: t
                      f"({2e3 * hole_r:.3g} mm × {1e3 * depth:.3g} mm)")
 
 
+@functools.lru_cache(maxsize=64)
+def _mixed_packings(n1: int, r1: float, n2: int, r2: float, hole_r: float, depth: float,
+                    seeds: tuple):
+    """Two-size packings (S, n1 + n2, 3): ``n1`` slots of radius ``r1`` first
+    (:func:`gearpd_jax.dem.packing.mixed_packing`; ``ValueError`` naming ``fill`` when a bed
+    does not pack)."""
+    from gearpd_jax.dem.packing import mixed_packing  # noqa: PLC0415
+
+    return _frozen(np.stack([mixed_packing(n1, r1, n2, r2, hole_r, depth, seed=s) for s in seeds]))
+
+
+def mixed_continuous_count(diameter_m, diameter2_m, mix, fill, hole_radius, hole_depth,
+                           bed_fraction=0.6):
+    """The total n = n₁ + n₂ of a two-size bed, ψ φ_bed π R² L / ((1 − X) v₁ + X v₂)
+    (differentiable, not rounded; n₂ = X n)."""
+    v1 = diameter_m**3 / 6.0
+    v2 = diameter2_m**3 / 6.0
+    return fill * bed_fraction * hole_radius**2 * hole_depth / ((1.0 - mix) * v1 + mix * v2)
+
+
 def _frozen(a):
     a.setflags(write=False)
     return a
@@ -426,9 +467,11 @@ def _template_model(cfg: SimulationConfig, n_slots: int, table_dt: float | None)
 def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: float = 0.02,
             extra_capacity: int = 4, *, dt: float | None = None, rebuild_every: int | None = None,
             table_dt: float | None = None, settle: float | None = None) -> Prepared:
-    """Set up a stencil of designs ``[(d_mm, fill, e[, mu[, mu_r]]), …]`` (the first is the centre:
-    dt, cadence and skin come from it). ``n_slots`` defaults to the most any design needs,
-    capped at the number the packing generator can place (see :func:`_packings`).
+    """Set up a stencil of designs ``[(d_mm, fill, e[, μ[, …]]), …]`` (:data:`VARIABLES`; the
+    first is the centre: dt, cadence and skin come from it). ``n_slots`` defaults to the most
+    any design needs, capped at the number the packing generator can place (see
+    :func:`_packings`); a two-size stencil has two groups of slots (``first_slots``), packed by
+    :func:`_mixed_packings`, not capped.
 
     ``dt``, ``rebuild_every``, ``table_dt``: overrides of the time step (s), the pair-list
     cadence (steps) and the gear table's spacing (s), so that the set-ups of several speeds
@@ -439,15 +482,16 @@ def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: flo
         validate_design(*x)
     spec = dataclasses.replace(spec, settle=float(settle) if settle is not None
                                else pilot_settle(spec, designs[0]))
-    d0 = designs[0][0]
     cfg = spec.base_config(*designs[0])
     if dt is not None:
         cfg = cfg.replace(dt=float(dt))
     hole_r, depth = cfg.hole_diameter_mm * 0.5e-3, cfg.hole_depth_mm * 1e-3
     holes = [_hole_m(x, hole_r, depth) for x in designs]
-    counts = [float(continuous_count(x[0] * 1e-3, x[1], h[0], h[1], cfg.count_fraction))
-              for x, h in zip(designs, holes)]
-    need = max(slots_for(c) for c in counts)
+    mixed = len(designs[0]) > INDEX["mix"]
+    groups = [_group_counts(x, h, cfg.count_fraction) for x, h in zip(designs, holes)]
+    # slots per group (one group for a one-size bed): the most any design needs
+    need_by = [max(slots_for(g[k]) for g in groups) for k in range(len(groups[0]))]
+    need = sum(need_by)
     explicit = n_slots is not None
     n_slots = need if n_slots is None else int(n_slots)
     if n_slots < need:
@@ -455,21 +499,35 @@ def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: flo
     # Packing radius: the centre's plus a margin (so a stencil around it shares the packing),
     # or the largest design's when that is bigger; the packing's hole likewise the centre's
     # less the margin, or the smallest design's (every design's hole then holds the packing).
-    r_pack = max(max(x[0] for x in designs) * 0.5e-3, d0 * 0.5e-3 * (1 + r_margin))
+    def packing_radius(k):
+        return max(max(x[k] for x in designs) * 0.5e-3, designs[0][k] * 0.5e-3 * (1 + r_margin))
+
+    r_pack = packing_radius(0)
     pack_r, pack_depth = hole_r, depth
     if len(designs[0]) > INDEX["hole_diameter"]:
         pack_r = min(min(h[0] for h in holes), hole_r * (1 - r_margin))
     if len(designs[0]) > INDEX["hole_depth"]:
         pack_depth = min(min(h[1] for h in holes), depth * (1 - r_margin))
-    pos, n_cap = _packings(n_slots, r_pack, pack_r, pack_depth, tuple(spec.seeds), explicit)
+    first = 0
+    if mixed:  # the first need_by[0] slots of d, the rest of d₂; no count cap
+        first = need_by[0]
+        r2_pack = packing_radius(INDEX["diameter2"])
+        pos = _mixed_packings(first, r_pack, n_slots - first, r2_pack, pack_r, pack_depth,
+                              tuple(spec.seeds))
+        n_cap = math.inf
+        r_pack = max(r_pack, r2_pack)
+        cfg_t = template_config(cfg, designs[0])
+    else:
+        pos, n_cap = _packings(n_slots, r_pack, pack_r, pack_depth, tuple(spec.seeds), explicit)
+        cfg_t = cfg
     n_slots = pos.shape[1]
     # Rolling resistance is a static switch of the contact law (on when μ_r > 0): on for the
     # whole stencil when any design has μ_r > 0 (a design at μ_r = 0 then has a zero torque).
     mu_r = max([x[4] for x in designs if len(x) > 4], default=0.0)
-    model = _template_model(cfg if cfg.rolling_friction > 0 or mu_r <= 0
-                            else cfg.replace(rolling_friction=mu_r), n_slots, table_dt)
+    model = _template_model(cfg_t if cfg_t.rolling_friction > 0 or mu_r <= 0
+                            else cfg_t.replace(rolling_friction=mu_r), n_slots, table_dt)
     model = dataclasses.replace(model, r_max=r_pack)
-    if len(designs[0]) > INDEX["hole_diameter"]:
+    if len(designs[0]) > INDEX["hole_diameter"] or mixed:
         # the pair-list box holds the stencil's largest hole (the build's margin: one cutoff)
         big_r, big_depth = max(h[0] for h in holes), max(h[1] for h in holes)
         margin = model.cutoff
@@ -488,7 +546,38 @@ def prepare(spec: DesignSpec, designs, n_slots: int | None = None, r_margin: flo
                     hole_r, depth, cfg.count_fraction, spec.mesh_period, meas_blocks * m * dt, n_cap,
                     settle_blocks * m * dt, cycle,
                     revolution_cycles(cfg.rpm, cycle, cfg.frame, cfg.gravity),
-                    resolve_backend(model))
+                    resolve_backend(model), first)
+
+
+def template_config(cfg: SimulationConfig, x) -> SimulationConfig:
+    """The one-size configuration a stencil centred on ``x`` builds its template from: ``cfg``,
+    or for a two-size design the bed of its smaller sphere (whose contacts are the shortest:
+    the time step, skin and cadence of simulate's two-size bed)."""
+    if len(x) <= INDEX["mix"]:
+        return cfg
+    small = min(float(x[0]), float(x[INDEX["diameter2"]]))
+    return cfg.replace(diameter_mm=small, diameter2_mm=None, mix=0.0)
+
+
+def _group_counts(x, hole, bed_fraction) -> tuple:
+    """The continuous counts of design ``x`` per group of slots, host floats: ``(n,)`` for a
+    one-size bed, ``(n₁, n₂)`` for a two-size bed (``x`` with ``diameter2`` and ``mix``)."""
+    if len(x) <= INDEX["mix"]:
+        return (float(continuous_count(x[0] * 1e-3, x[1], hole[0], hole[1], bed_fraction)),)
+    mix = x[INDEX["mix"]]
+    n = float(mixed_continuous_count(x[0] * 1e-3, x[INDEX["diameter2"]] * 1e-3, mix, x[1],
+                                     hole[0], hole[1], bed_fraction))
+    return ((1.0 - mix) * n, mix * n)
+
+
+def design_counts(prep: Prepared, x) -> tuple[float, float, bool]:
+    """(effective count, requested count, capped) of design ``x`` in its hole, host floats;
+    a two-size bed: its total n₁ + n₂ (no cap)."""
+    hole = design_hole(prep, x)
+    if prep.first_slots:
+        n = sum(_group_counts(tuple(float(v) for v in x), hole, prep.bed_fraction))
+        return n, n, False
+    return counts(prep, float(x[0]), float(x[1]), hole)
 
 
 def _hole_m(x, hole_radius: float, hole_depth: float) -> tuple:
@@ -528,11 +617,22 @@ def design_model(prep: Prepared, x, angle):
     d = jnp.asarray(x[0], dtype) * 1e-3
     cast = lambda v: jnp.asarray(v, dtype)  # noqa: E731
     hole = design_hole(prep, [cast(v) for v in x])
-    n_cont = effective_count(prep, d, jnp.asarray(x[1], dtype), hole)
-    radius = jnp.full((n,), 0.5, dtype) * d
+    if prep.first_slots:  # a two-size bed: the first slots of d, the rest of d₂
+        s1 = prep.first_slots
+        d2, mix = cast(x[INDEX["diameter2"]]) * 1e-3, cast(x[INDEX["mix"]])
+        n_tot = mixed_continuous_count(d, d2, mix, cast(x[1]), hole[0], hole[1],
+                                       prep.bed_fraction)
+        radius = jnp.concatenate([jnp.full((s1,), 0.5, dtype) * d,
+                                  jnp.full((n - s1,), 0.5, dtype) * d2])
+        weights = jnp.concatenate([slot_weights((1.0 - mix) * n_tot, s1),
+                                   slot_weights(mix * n_tot, n - s1)])
+    else:
+        n_cont = effective_count(prep, d, jnp.asarray(x[1], dtype), hole)
+        radius = jnp.full((n,), 0.5, dtype) * d
+        weights = slot_weights(n_cont, n)
     model = eqx.tree_at(lambda mm: (mm.radius, mm.restitution, mm.cavity.angle),
                         base, (radius, jnp.asarray(x[2], dtype), jnp.asarray(angle, dtype)))
-    model = dataclasses.replace(model, occupancy=slot_weights(n_cont, n).astype(dtype))
+    model = dataclasses.replace(model, occupancy=weights.astype(dtype))
     if len(x) > INDEX["friction"]:
         model = eqx.tree_at(lambda mm: mm.friction, model, cast(x[INDEX["friction"]]))
     if len(x) > INDEX["rolling_friction"]:
@@ -784,7 +884,7 @@ def evaluate_design(spec: DesignSpec, diameter_mm, fill, restitution, friction=N
     prep, (tot,) = run_stencil(spec, [x], prep=prep, windows=win)
     st = window_stationarity(prep, win[0])
     tot = np.asarray(tot)
-    n_eff, n_req, capped = counts(prep, diameter_mm, fill, design_hole(prep, x))
+    n_eff, n_req, capped = design_counts(prep, x)
     mean = float(tot.mean())
     se = stderr_of_mean(tot)
     return Evaluation(x, float(per_cycle(prep, mean)), float(per_cycle(prep, se)), mean,
