@@ -65,6 +65,10 @@ class SimulationConfig:
         hole_diameter_mm, hole_depth_mm, hole_radius_mm: the hole (hole_radius is the pitch
             radius of its centre).
         hole_angle_deg: angular position of the hole on the gear (gravity phase).
+        gear_holes: lightening holes in the driven gear, each holding a damper (8, the paper's
+            gear): the gear model's inertia loses that many holes (gear excitation), and a
+            design evaluated over all holes (:class:`gearpd_jax.design.DesignSpec`, ``holes``)
+            places them at ``2π k / gear_holes``.
         duration: measured time after settling, s.
         settle: ``"auto"`` (default: settle until the dissipation per cycle is stationary over
             the last ``settle_window`` cycles, see :mod:`gearpd_jax.steady`, at most
@@ -123,6 +127,7 @@ class SimulationConfig:
     hole_depth_mm: float = 30.0
     hole_radius_mm: float = 30.0
     hole_angle_deg: float = 0.0
+    gear_holes: int = 8
     duration: float = 0.1
     settle: float | str = "auto"
     settle_max: float = 0.5
@@ -348,6 +353,7 @@ def validate(c: SimulationConfig) -> None:
         _num("settle", c.settle, 0)
     _num("settle_max", c.settle_max, 0, lo_open=True)
     _num("settle_window", c.settle_window, 4, integer=True)
+    _num("gear_holes", c.gear_holes, 1, 36, integer=True)
     if c.dt is not None:
         _num("dt", c.dt, 0, lo_open=True)
     _num("seed", c.seed, 0, integer=True)

@@ -174,7 +174,7 @@ def make_excitation(cfg: SimulationConfig, t_end: float,
         return SineShaker(omega, cfg.sine_accel, cfg.sine_freq)
     from gearpd_jax.gear.excitation import make_gear_excitation  # noqa: PLC0415 (diffrax only when used)
 
-    # The gear's inertia loses the 8 holes of this case's size (same hole as the DEM's).
+    # The gear's inertia loses its gear_holes holes of this case's size (the DEM's hole).
     # The mesh table is a host pre-computation, solved in float64 whatever the DEM's precision:
     # in float32 the adaptive torsional solve cannot meet its tolerances (it exhausts max_steps).
     # The DEM casts the table to its own dtype.
@@ -182,7 +182,8 @@ def make_excitation(cfg: SimulationConfig, t_end: float,
         exc = make_gear_excitation(cfg.rpm, cfg.load_class, t_end, preset=cfg.gear_preset,
                                    pitch_radius=cfg.hole_radius_mm * 1e-3,
                                    hole_diameter=cfg.hole_diameter_mm * 1e-3,
-                                   hole_depth=cfg.hole_depth_mm * 1e-3, dt=table_dt)
+                                   hole_depth=cfg.hole_depth_mm * 1e-3,
+                                   n_holes=cfg.gear_holes, dt=table_dt)
         return jax.tree.map(np.asarray, exc)
 
 

@@ -114,7 +114,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "per step; logistic: units of u); default 0.2 for box, 0.3 for logistic")
     p.add_argument("--seeds", type=int, default=4, 
                    help="ensemble size (packings; default 4, `gearpd sweep` uses 2)")
-    p.add_argument("--holes", type=int, default=1, help="1 or the gear's 8 holes (default 1)")
+    p.add_argument("--holes", default="1",
+                   help="1 (one hole) or all (every hole of the gear, summed: --gear-holes) "
+                        "(default 1)")
+    p.add_argument("--gear-holes", default=None, metavar="N[,N…]",
+                   help="lightening holes in the driven gear, each with a damper (default 8); "
+                        "a comma list compares hole counts: one search per count, with "
+                        "--holes all, the best count reported (with --max-added-mass-g the "
+                        "budget is shared by all the holes)")
     add_target_arguments(p, "evaluate the optimum found (and each brute-force design) again with "
                          "more seeds")
     p.add_argument("--confirm-seeds", type=int, default=0, metavar="N",
@@ -190,6 +197,10 @@ def spec_from_args(args):
     if args.seeds < 1:
         raise ValueError(f"--seeds: expected a positive integer, got {args.seeds}")
     cfg = model_config(args)
+    n_holes = gear_hole_counts(args)[0]
+    if n_holes is not None:
+        cfg["gear_holes"] = n_holes
+    holes = hole_count(args, cfg.get("gear_holes"))
     for _flag, field in EXTRA.values():
         value = getattr(args, field, None)
         if value is not None:
@@ -200,13 +211,42 @@ def spec_from_args(args):
         cfg["rolling_friction"] = args.rolling_friction
     exc = args.excitation or default_excitation()
     try:
-        return DesignSpec(rpm=rpm, load_class=load, excitation=exc, holes=args.holes,
+        return DesignSpec(rpm=rpm, load_class=load, excitation=exc, holes=holes,
                           seeds=tuple(range(args.seeds)), settle=args.settle, duration=args.duration,
                           config=cfg)
     except ValueError as e:
         msg = str(e)
         name = msg.split(":")[0]
         raise ValueError(f"--{name.replace('_', '-')}:{msg[len(name) + 1:]}") from None
+
+
+def gear_hole_counts(args) -> list:
+    """``--gear-holes`` as a list of counts (``[None]``: the configuration's)."""
+    text = getattr(args, "gear_holes", None)
+    if text is None:
+        return [None]
+    try:
+        counts = [int(v) for v in str(text).split(",") if v.strip()]
+    except ValueError:
+        raise ValueError(f"--gear-holes: expected integers or a comma list, got {text!r}") from None
+    if not counts or any(not 1 <= n <= 36 for n in counts) or len(set(counts)) != len(counts):
+        raise ValueError(f"--gear-holes: expected distinct hole counts within 1–36, got {text!r}")
+    return counts
+
+
+def hole_count(args, n_holes) -> int:
+    """``--holes`` (1 or ``all``) as the number of holes a design is evaluated in."""
+    text = str(getattr(args, "holes", "1")).strip()
+    n = 8 if n_holes is None else n_holes
+    if text == "all":
+        return n
+    try:
+        value = int(text)
+    except ValueError:
+        raise ValueError(f"--holes: expected 1 or all, got {text!r}") from None
+    if value not in (1, n):
+        raise ValueError(f"--holes: expected 1 or all (the gear's {n}), got {value}")
+    return value
 
 
 def problem_from_args(args, spec):
@@ -228,6 +268,53 @@ def problem_from_args(args, spec):
 
 
 def run(args) -> dict:
+    counts = gear_hole_counts(args)
+    if len(counts) > 1:
+        return _run_hole_counts(args, counts)
+    return _run_one(args)
+
+
+def _run_hole_counts(args, counts) -> dict:
+    """One search per number of holes per gear (``--gear-holes N,N,…``), each over every hole
+    (``--holes all``); the result is the best count's, with every count's optimum in
+    ``by_gear_holes`` (each count's result.json and iterates.jsonl under
+    ``--out/gear_holes_N``)."""
+    import copy
+
+    if str(args.holes).strip() != "all":
+        raise ValueError("--gear-holes: comparing hole counts needs --holes all (the objective "
+                         "summed over every hole of the gear)")
+    if args.compare_bruteforce or getattr(args, "plot", None):
+        raise ValueError("--gear-holes: a list of hole counts runs the search only "
+                         "(no --compare-bruteforce, --plot)")
+    from gearpd_jax.outputs import OPTIMIZE_FILES
+
+    overwrite = getattr(args, "overwrite", False)
+    if args.out:  # every directory is checked before the first search
+        check_out_dir(args.out, patterns=OPTIMIZE_FILES, overwrite=overwrite)
+    subs = []
+    for n in counts:
+        a = copy.copy(args)
+        a.gear_holes = str(n)
+        if args.out:
+            a.out = os.path.join(args.out, f"gear_holes_{n}")
+            check_out_dir(a.out, patterns=OPTIMIZE_FILES, overwrite=overwrite)
+        subs.append(a)
+    results = [_run_one(a) for a in subs]
+    sense = 1 if results[0]["objective"]["sense"] == "maximise" else -1
+    k = max(range(len(counts)), key=lambda i: sense * results[i]["optimum"]["value"])
+    out = dict(results[k])
+    out["gear_holes"] = counts[k]
+    out["by_gear_holes"] = [{"gear_holes": n, "optimum": r["optimum"],
+                             "cost_simulation_equivalents": r["cost_simulation_equivalents"],
+                             "wall_s": r["wall_s"]} for n, r in zip(counts, results)]
+    out["cost_simulation_equivalents"] = sum(r["cost_simulation_equivalents"] for r in results)
+    if args.out:
+        _write_or_fallback(os.path.join(args.out, "result.json"), lambda p: _dump_json(p, out))
+    return out
+
+
+def _run_one(args) -> dict:
     from gearpd_jax.design.objective import BOUNDS, validate_design
 
     vary = tuple(v.strip() for v in args.vary.split(",") if v.strip())
@@ -397,7 +484,8 @@ def _run(args, spec, problem, start, vary, grid, grid_fill, grid_rest, opts, tar
         "starts": args.starts,
         "vary": list(vary),
         "rpm": spec.rpm, "load_class": spec.load_class, "excitation": spec.excitation,
-        "seeds": args.seeds, "holes": args.holes, "settle": args.settle,
+        "seeds": args.seeds, "holes": spec.holes, "gear_holes": spec.base_config(
+            3.0, 0.6, 0.7).gear_holes, "settle": args.settle,
         # the settle each evaluation ran ("auto" resolved per stencil by its pilot), s
         "settle_s": _settles(res.log), "duration_s": args.duration,
         "config": getattr(args, "config", None), "model": spec.config,
@@ -413,10 +501,10 @@ def _run(args, spec, problem, start, vary, grid, grid_fill, grid_rest, opts, tar
         from gearpd_jax.design.objective import evaluate_to_target
 
         t_ev = time.perf_counter()
-        ev = evaluate_to_target(spec, res.design["diameter"], res.design["fill"],
-                                res.design["restitution"], res.design.get("friction"),
+        xo = spec.point(res.design)
+        ev = evaluate_to_target(spec, *xo[:3], xo[3] if len(xo) > 3 else None,
                                 target_stderr=target, max_seeds=max_seeds,
-                                rolling_friction=res.design.get("rolling_friction"))
+                                rolling_friction=xo[4] if len(xo) > 4 else None, rest=xo[5:])
         out["wall_s"]["target_stderr"] = time.perf_counter() - t_ev
         out["optimum"].update(dissipated_per_cycle_J=ev.dissipated_per_cycle_J,
                               stderr_per_cycle_J=ev.stderr_per_cycle_J, seeds=len(ev.per_seed_J),
@@ -485,8 +573,7 @@ def confirm_designs(problem, designs: dict, first_seed: int, n: int) -> dict:
         problem.spec, seeds=tuple(range(first_seed, first_seed + n))))
     out = {}
     for name, d in designs.items():
-        x = (d["diameter"], d["fill"], d["restitution"]) + tuple(
-            d[k] for k in ("friction", "rolling_friction") if d.get(k) is not None)
+        x = problem.spec.point({k: v for k, v in d.items() if v is not None})
         summ = fresh.summarise(fresh.stencil([x]), 0)
         out[name] = {"seeds": [first_seed, first_seed + n - 1], **summ}
     return out
@@ -542,6 +629,11 @@ def print_result(out: dict, as_json: bool) -> None:
         out.get("operating_points", ())) > 1 else ""
     print(f"optimum: d = {o['diameter_mm']:.3f} mm, fill = {o['fill']:.3f}, e = {o['restitution']:.3f}: "
           f"{what}{o['value']:.4g} ± {o['stderr']:.2g} {obj['unit']}{agg}")
+    for r in out.get("by_gear_holes", []):
+        ro = r["optimum"]
+        print(f"  {r['gear_holes']} holes per gear: d = {ro['diameter_mm']:.3f} mm, fill = "
+              f"{ro['fill']:.3f}: {ro['value']:.4g} ± {ro['stderr']:.2g}"
+              + ("  (best)" if r["gear_holes"] == out.get("gear_holes") else ""))
     for pt in o.get("points", []) if agg else []:
         print(f"  {pt['rpm']:g} rpm, load class {pt['load_class']}: {pt['value']:.4g} ± "
               f"{pt['stderr']:.2g}" + ("  (not steady)" if pt.get("steady") is False else ""))

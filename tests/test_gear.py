@@ -125,3 +125,17 @@ def test_with_holes_changes_the_driven_inertia_only():
         GearPair().with_holes(pitch_radius=45e-3)  # the hole would cut the root circle
     with pytest.raises(ValueError, match="hole_depth"):
         GearPair().with_holes(depth=-1.0)
+
+
+def test_number_of_holes_changes_the_inertia_and_overlap_is_refused():
+    """``with_holes(n_holes=…)``: the driven gear loses that many holes (numerical
+    integration); holes closer than their diameter overlap and are refused, naming
+    ``n_holes``; the ligaments follow the count."""
+    g4 = GearPair().with_holes(n_holes=4)
+    assert g4.n_holes == 4
+    assert float(g4.inertias()[1]) == pytest.approx(_polar_inertia_numeric(g4, holes=True), rel=2e-3)
+    assert float(g4.inertias()[1]) > float(GearPair().inertias()[1])
+    assert g4.hole_ligaments()["neighbour"] == pytest.approx(2 * 30e-3 * math.sin(math.pi / 4) - 15e-3)
+    with pytest.raises(ValueError, match="^n_holes: 13 holes"):
+        GearPair().with_holes(n_holes=13)  # centres 14.4 mm apart for 15 mm holes
+    assert GearPair(n_holes=1).hole_ligaments()["neighbour"] == math.inf

@@ -118,3 +118,24 @@ def test_hermite_table_of_a_closed_form_motion_and_float32():
     k32 = jax.jit(lambda e, s: e.kinematics(s))(exc32, jnp.float32(1e-3))
     assert all(v.dtype == jnp.float32 for v in k32)
     assert exc32.nominal_omega() == pytest.approx(omega)
+
+
+def test_the_number_of_holes_reaches_the_gear_model(exc):
+    """``n_holes`` (``SimulationConfig.gear_holes``): the driven gear with 4 holes is heavier
+    than with 8, so its speed ripple under the same mesh differs; the configuration's count is
+    the excitation's."""
+    from gearpd_jax import SimulationConfig
+    from gearpd_jax.simulation import make_excitation
+
+    four = make_gear_excitation(600.0, 3, T_END, n_holes=4)
+    eight = make_gear_excitation(600.0, 3, T_END, n_holes=8)
+    assert np.max(np.abs(np.asarray(eight.dtheta) - np.asarray(exc.dtheta))) == 0.0  # the default
+    assert np.max(np.abs(np.asarray(four.dtheta) - np.asarray(eight.dtheta))) > 0.0
+    cfg = SimulationConfig(rpm=600.0, load_class=3, gear_holes=4)
+    via_cfg = make_excitation(cfg, T_END)
+    ref = make_gear_excitation(600.0, 3, T_END, n_holes=4, pitch_radius=30e-3,
+                               hole_diameter=15e-3, hole_depth=30e-3)
+    np.testing.assert_array_equal(np.asarray(via_cfg.dtheta), np.asarray(ref.dtheta))
+    for bad in (0, 2.5, 40):
+        with pytest.raises(ValueError, match="^gear_holes:"):
+            SimulationConfig(gear_holes=bad)

@@ -577,3 +577,40 @@ def test_cli_two_size_bed_reaches_the_search(monkeypatch, capsys):
                         (["--diameter2-mm", "3", "--compare-bruteforce"], "--compare-bruteforce")):
         assert optimize_main(base + extra) == 2, extra
         assert f"error: {flag}:" in capsys.readouterr().err, extra
+
+
+def test_cli_gear_hole_counts_one_search_each(monkeypatch, capsys, tmp_path):
+    """``--gear-holes 4,8 --holes all``: one search per count, each over every hole of a gear
+    with that many holes; the best count's optimum is the result, every count's is listed."""
+    seen = []
+
+    def spy(name, spec, x, vary, **_):
+        import numpy as np
+
+        seen.append((spec.holes, spec.config.get("gear_holes")))
+        value = 1e-3 * spec.holes  # the summed objective grows with the holes here
+        return GradientEstimate(value, np.zeros(len(vary)), np.full(len(vary), 1e-9), 3.0, name,
+                                tuple(vary), value_stderr=1e-5, n_particles=20.0)
+
+    monkeypatch.setattr(search_mod, "estimate_gradient", spy)
+    base = ["--excitation", "sine", "--seeds", "2", "--no-progress", "--json", "--steps", "1"]
+    out_dir = tmp_path / "o"
+    assert optimize_main(base + ["--gear-holes", "4,8", "--holes", "all", "--out",
+                                 str(out_dir)]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert seen == [(4, 4), (8, 8)]
+    assert out["gear_holes"] == 8 and out["holes"] == 8
+    assert [r["gear_holes"] for r in out["by_gear_holes"]] == [4, 8]
+    assert [r["optimum"]["value"] for r in out["by_gear_holes"]] == [pytest.approx(4e-3),
+                                                                      pytest.approx(8e-3)]
+    assert out["cost_simulation_equivalents"] == 6.0
+    assert json.loads((out_dir / "result.json").read_text())["gear_holes"] == 8
+    assert (out_dir / "gear_holes_4" / "iterates.jsonl").exists()
+    for extra, flag in ((["--gear-holes", "4,8"], "--gear-holes"),
+                        (["--gear-holes", "4,x"], "--gear-holes"),
+                        (["--holes", "3"], "--holes"),
+                        (["--gear-holes", "6", "--holes", "8"], "--holes")):
+        assert optimize_main(base + extra) == 2, extra
+        assert f"error: {flag}:" in capsys.readouterr().err, extra
+    with pytest.raises(ValueError, match="^holes: 3 is neither 1"):
+        DesignSpec(holes=3)

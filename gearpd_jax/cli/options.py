@@ -33,6 +33,8 @@ SIM_OPTIONS = [
     ("--hole-diameter-mm", "hole_diameter_mm", float, "hole diameter, mm (default 15)"),
     ("--hole-depth-mm", "hole_depth_mm", float, "hole depth between the cover plates, mm (default 30)"),
     ("--hole-radius-mm", "hole_radius_mm", float, "pitch radius of the hole centre, mm (default 30)"),
+    ("--gear-holes", "gear_holes", int, "lightening holes in the driven gear, each with a "
+     "damper; the gear model's inertia loses them (default 8)"),
     ("--duration", "duration", float, "measured time after settling, s (default 0.1: one revolution at 600 rpm)"),
     ("--settle", "settle", None, "auto (default: settle until the dissipation per cycle is "
      "stationary, see --settle-window and --settle-max) or a settling time, s"),

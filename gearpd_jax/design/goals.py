@@ -59,6 +59,7 @@ import functools
 import math
 from typing import Any, NamedTuple
 
+import jax.numpy as jnp
 import numpy as np
 
 from gearpd_jax.design.objective import (
@@ -267,8 +268,10 @@ class DesignProblem:
 
     @property
     def gear(self):
-        """The gear of the spec's preset (:class:`gearpd_jax.gear.geometry.GearPair`)."""
-        return _gear(self._config().gear_preset)
+        """The gear of the spec's preset with its ``gear_holes`` holes
+        (:class:`gearpd_jax.gear.geometry.GearPair`; the hole's size is the design's)."""
+        cfg = self._config()
+        return _gear(cfg.gear_preset, cfg.gear_holes)
 
     @property
     def rim_mm(self) -> float:
@@ -635,11 +638,15 @@ _CONFIG = {"fill": "fill", "density": "density", "hole_depth": "hole_depth_mm",
            "hole_diameter": "hole_diameter_mm"}
 
 
-@functools.lru_cache(maxsize=8)
-def _gear(preset_name: str):
+@functools.lru_cache(maxsize=16)
+def _gear(preset_name: str, n_holes: int):
+    """The preset's gear with ``n_holes`` holes of no size: the geometry the rim is measured
+    in (bore, root circle, face width, hole count); the hole's size is the design's."""
     from gearpd_jax.gear.torsional import preset  # noqa: PLC0415
 
-    return preset(preset_name).gear
+    gear = preset(preset_name).gear
+    return dataclasses.replace(gear, hole_diameter=jnp.zeros_like(gear.hole_diameter),
+                               n_holes=n_holes)
 
 
 def _rerun_batch_settings(settings: dict) -> tuple[dict, int]:

@@ -251,8 +251,9 @@ class DesignSpec:
     Attributes:
         rpm, load_class: speed and the paper's load class.
         excitation: ``gear`` (the mesh model), ``sine`` or ``none`` (see SimulationConfig).
-        holes: 1 (the hole at ``hole_angle_deg``) or the number of holes on the gear (8 in the
-            paper), at angles ``hole_angle + 2π k / holes``; their dissipations are summed.
+        holes: 1 (the hole at ``hole_angle_deg``) or the number of holes on the gear
+            (``gear_holes`` of the configuration, 8 in the paper), at angles
+            ``hole_angle + 2π k / holes``; their dissipations are summed.
         seeds: initial packings of the ensemble (common to every design: common random numbers).
         settle: ``"auto"`` (default) or a settling time, s. ``"auto"`` is resolved per stencil
             (or speed batch) by :func:`pilot_settle`: one ``simulate`` of the centre design
@@ -276,7 +277,11 @@ class DesignSpec:
             raise ValueError(f"holes: expected a positive integer, got {self.holes!r}")
         if len(self.seeds) < 1:
             raise ValueError("seeds: need at least one seed")
-        if self.base_config(3.0, 0.6, 0.7).mixed:  # validates the rest
+        cfg = self.base_config(3.0, 0.6, 0.7)  # validates the rest
+        if self.holes not in (1, cfg.gear_holes):
+            raise ValueError(f"holes: {self.holes} is neither 1 (one hole) nor the gear's "
+                             f"{cfg.gear_holes} holes (gear_holes)")
+        if cfg.mixed:
             raise ValueError("mix: a two-size bed is a design of its own: give diameter2 and "
                              "mix as design entries (x = (…, diameter2, mix)), not in config")
 
@@ -894,7 +899,7 @@ def evaluate_design(spec: DesignSpec, diameter_mm, fill, restitution, friction=N
 
 def evaluate_to_target(spec: DesignSpec, diameter_mm, fill, restitution, friction=None, *,
                        target_stderr: float, max_seeds: int = 32,
-                       rolling_friction=None) -> Evaluation:
+                       rolling_friction=None, rest: tuple = ()) -> Evaluation:
     """:func:`evaluate_design`, again with more seeds (0 … n−1, n from 1/√n scaling, at most
     ``max_seeds``; each ensemble run whole) until the standard error of the mean dissipation per
     cycle is at most ``target_stderr`` × the mean (``len(result.per_seed_J)`` seeds)."""
@@ -905,9 +910,11 @@ def evaluate_to_target(spec: DesignSpec, diameter_mm, fill, restitution, frictio
     if not (isinstance(max_seeds, int) and max_seeds >= n):
         raise ValueError(f"max_seeds: expected an integer ≥ the {n} seeds of spec, got {max_seeds!r}")
     while True:
-        ev = evaluate_design(spec, diameter_mm, fill, restitution, friction,
-                             **({} if rolling_friction is None
-                                else {"rolling_friction": rolling_friction}))
+        more: dict[str, Any] = {} if rolling_friction is None else {
+            "rolling_friction": rolling_friction}
+        if rest:
+            more["rest"] = tuple(rest)
+        ev = evaluate_design(spec, diameter_mm, fill, restitution, friction, **more)
         mean, se = ev.dissipated_per_cycle_J, ev.stderr_per_cycle_J
         rel = se / abs(mean) if mean and math.isfinite(se) else math.inf
         if rel <= target_stderr or n >= max_seeds:

@@ -154,6 +154,7 @@ def make_gear_excitation(
     pitch_radius=None,
     hole_diameter=None,
     hole_depth=None,
+    n_holes: int | None = None,
 ) -> GearExcitation:
     """Solve the torsional gear model and return the driven gear's motion as an excitation.
 
@@ -173,7 +174,8 @@ def make_gear_excitation(
         rtol, atol: solver tolerances (see :func:`._torsional.solve_torsional`).
         pitch_radius, hole_diameter, hole_depth: the DEM cavity's geometry, m, applied to the
             driven gear's lightening holes (its inertia) so both models describe one gear;
-            ``None`` keeps the gear's values (30 mm, 15 mm, 10 mm).
+            ``None`` keeps the gear's values (30 mm, 15 mm, 10 mm); ``n_holes``: their number
+            (``None``: the gear's 8).
 
     Returns:
         :class:`GearExcitation` covering DEM times [0, t_end].
@@ -193,8 +195,8 @@ def make_gear_excitation(
     if t_end <= 0:
         raise ValueError(f"t_end must be a positive number of seconds, got {t_end!r}")
     p = params if params is not None else _preset(preset)
-    if any(v is not None for v in (pitch_radius, hole_diameter, hole_depth)):
-        gear = p.gear.with_holes(hole_diameter, pitch_radius, hole_depth)
+    if any(v is not None for v in (pitch_radius, hole_diameter, hole_depth, n_holes)):
+        gear = p.gear.with_holes(hole_diameter, pitch_radius, hole_depth, n_holes)
         p = eqx.tree_at(lambda q: q.gear, p, gear)
     if t_offset is None:
         t_offset = float(p.startup_time) + SETTLE_TIME

@@ -21,6 +21,7 @@ pair), mesh frequency :math:`f_m = z_1 n / 60` (240 Hz, period 0.0042 s, at 600 
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import operator
 
@@ -182,6 +183,10 @@ class GearPair(eqx.Module):
                 f"holes between the bore ({float(self.bore_radius)!r} m) and the root circle "
                 f"({rf!r} m)"
             )
+        if self.hole_ligaments()["neighbour"] < 0:
+            raise ValueError(
+                f"n_holes: {self.n_holes} holes of {2 * rh!r} m at {rp!r} m overlap their "
+                f"neighbours (centres {2 * rp * math.sin(math.pi / self.n_holes)!r} m apart)")
 
     def hole_ligaments(self, diameter=None, pitch_radius=None) -> dict[str, float]:
         """The driven gear's material left around its lightening holes, m (host floats):
@@ -197,13 +202,17 @@ class GearPair(eqx.Module):
         return {"bore": rp - 0.5 * d - float(self.bore_radius), "root": rf - rp - 0.5 * d,
                 "neighbour": between}
 
-    def with_holes(self, diameter=None, pitch_radius=None, depth=None) -> GearPair:
-        """A copy with the driven gear's lightening holes changed (m; ``None`` keeps a value).
+    def with_holes(self, diameter=None, pitch_radius=None, depth=None, n_holes=None) -> GearPair:
+        """A copy with the driven gear's lightening holes changed (m; ``n_holes`` their
+        number; ``None`` keeps a value).
 
         Raises:
-            ValueError: naming the argument for a negative value or holes outside the web.
+            ValueError: naming the argument for a negative value, holes outside the web or
+            holes that overlap their neighbours.
         """
         new = self
+        if n_holes is not None and int(n_holes) != self.n_holes:
+            new = dataclasses.replace(self, n_holes=int(n_holes))
         for name, field, value in (
             ("hole_diameter", "hole_diameter", diameter),
             ("hole_pitch_radius", "hole_pitch_radius", pitch_radius),
