@@ -614,3 +614,23 @@ def test_cli_gear_hole_counts_one_search_each(monkeypatch, capsys, tmp_path):
         assert f"error: {flag}:" in capsys.readouterr().err, extra
     with pytest.raises(ValueError, match="^holes: 3 is neither 1"):
         DesignSpec(holes=3)
+
+
+def test_python_m_optimize_runs_a_float64_search(tmp_path):
+    """``python -m optimize`` sets JAX up as ``gearpd optimize`` does (float64): a one-step
+    search on a small shaker case runs and reports a finite optimum."""
+    import os
+    import subprocess
+    import sys
+
+    toml = tmp_path / "model.toml"
+    toml.write_text("hole_depth_mm = 10.0\nhole_diameter_mm = 10.0\nsine_accel = 1000.0\n")
+    env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
+    cmd = [sys.executable, "-m", "optimize", "--excitation", "sine", "--config", str(toml),
+           "--seeds", "2", "--settle", "1e-3", "--duration", "1e-3", "--diameter-mm", "4",
+           "--vary", "restitution", "--steps", "1", "--no-progress", "--json"]
+    r = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+    assert r.returncode == 0, r.stderr
+    out = json.loads(r.stdout)
+    assert math.isfinite(out["optimum"]["value"]) and out["optimum"]["value"] > 0
+    assert out["cost_simulation_equivalents"] == 3.0
