@@ -275,3 +275,25 @@ def test_two_size_designs_equal_simulate_runs():
             assert float(tot[s]) == pytest.approx(sm["dissipated_J"]["total"], rel=1e-9)
     with pytest.raises(ValueError, match="^diameter2: a design with mix needs"):
         spec.point({**base, "fill": 0.3, "mix": 0.5})
+
+
+def test_two_size_packing_of_close_sizes_falls_back_to_the_larger_radius():
+    """12 spheres of 5.1 mm and 5 of 4.83 mm in the 15 × 30 mm hole: random sequential addition
+    finds no room for the second size after the first is packed; the design path then places
+    every slot at the larger radius. The packing is non-overlapping for the slots' radii and
+    inside the walls."""
+    n1, r1, n2, r2, hole_r, depth = 12, 2.55e-3, 5, 2.415e-3, 7.5e-3, 30e-3
+    failed = 0
+    for seed in range(4):
+        try:
+            gp.dem.packing.mixed_packing(n1, r1, n2, r2, hole_r, depth, seed=seed)
+        except ValueError:
+            failed += 1
+    assert failed > 0  # the fallback is exercised
+    pos = D._mixed_packings(n1, r1, n2, r2, hole_r, depth, (0, 1, 2, 3))
+    r = np.r_[np.full(n1, r1), np.full(n2, r2)]
+    for p in pos:
+        dist = np.linalg.norm(p[:, None] - p[None], axis=-1) + np.eye(len(p))
+        assert (dist >= r[:, None] + r[None]).all()
+        assert (np.hypot(p[:, 0], p[:, 1]) <= hole_r - r + 1e-12).all()
+        assert (np.abs(p[:, 2]) <= depth / 2 - r + 1e-12).all()

@@ -42,10 +42,17 @@ settle, window, hole, model) plus
   their noise the active one can alternate from iterate to iterate).
 
 * ``max_added_mass_g`` — the particle mass over all holes at most M grams. On the bulk-fraction
-  count rule the mass is ``holes · ψ · φ_bed · V_hole · ρ``, independent of d, so the budget is
-  an upper bound on the filling rate (:meth:`DesignProblem.fill_bounds`) — a projection: the
-  search's box and every finite-difference stencil stay inside it. A capped count (more spheres
-  than pack) weighs less than the bound; the reported ``added_mass_g`` is that of the count run.
+  count rule the mass is ``holes · ψ · φ_bed · V_hole · ρ``, independent of d (and of a two-size
+  bed's sizes), so the budget is an upper bound on the filling rate
+  (:meth:`DesignProblem.fill_bounds`) — a projection: the search's box and every
+  finite-difference stencil stay inside it. When the density or the hole is varied the bound
+  moves with them, and each iterate is projected onto the budget instead
+  (:meth:`DesignProblem.project`). A capped count (more spheres than pack) weighs less than the
+  bound; the reported ``added_mass_g`` is that of the count run.
+
+* ``min_rim_mm`` — when the hole is a design variable, the gear material it must leave to the
+  bore, the root circle and the next hole (:meth:`DesignProblem.ligaments`); every iterate is
+  projected onto these linear constraints (:meth:`DesignProblem.project`).
 
 Values per seed go to the finite-difference estimators (``fd``, ``spsa``) through
 :meth:`DesignProblem.stencil`; the autodiff and windowed estimators differentiate the

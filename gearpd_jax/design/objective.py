@@ -431,11 +431,23 @@ def _packings(n_slots: int, r_pack: float, hole_r: float, depth: float, seeds: t
 def _mixed_packings(n1: int, r1: float, n2: int, r2: float, hole_r: float, depth: float,
                     seeds: tuple):
     """Two-size packings (S, n1 + n2, 3): ``n1`` slots of radius ``r1`` first
-    (:func:`gearpd_jax.dem.packing.mixed_packing`; ``ValueError`` naming ``fill`` when a bed
-    does not pack)."""
+    (:func:`gearpd_jax.dem.packing.mixed_packing`: the larger spheres packed, the smaller added by
+    random sequential addition). Where that finds no room (two sizes close to each other: the
+    gaps between the larger spheres are too small for the second), every slot is placed at the
+    larger radius (:func:`nested_packing`), the first ``n1`` sites to the first group; a bed
+    neither places raises ``ValueError`` naming ``fill``."""
     from gearpd_jax.dem.packing import mixed_packing  # noqa: PLC0415
 
-    return _frozen(np.stack([mixed_packing(n1, r1, n2, r2, hole_r, depth, seed=s) for s in seeds]))
+    def one(seed):
+        try:
+            return mixed_packing(n1, r1, n2, r2, hole_r, depth, seed=seed)
+        except ValueError as err:
+            try:
+                return nested_packing(n1 + n2, max(r1, r2), hole_r, depth, seed=seed)
+            except ValueError:
+                raise err from None
+
+    return _frozen(np.stack([one(s) for s in seeds]))
 
 
 def mixed_continuous_count(diameter_m, diameter2_m, mix, fill, hole_radius, hole_depth,
