@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import sys
 import time
 
 from gearpd_jax import setup_jax
@@ -76,7 +77,8 @@ def main(argv=None) -> int:
     result = {"what": "dissipation per mesh cycle along a mass budget's curve ψ ρ = const",
               "spec": dataclasses.asdict(spec), "diameter_mm": d, "restitution": e,
               "budget_g_per_hole": args.budget_g, "grid": rows,
-              "command": "python benchmarks/density_under_budget.py " + " ".join(argv or [])}
+              "command": "python benchmarks/density_under_budget.py "
+              + " ".join(sys.argv[1:] if argv is None else argv)}
     if args.steps > 0:
         start = {**base, "fill": args.budget_g / problem.mass_at_fill(
             1.0, {**base, "fill": 0.6, "density": 7850.0}), "density": 7850.0}
