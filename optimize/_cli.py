@@ -229,15 +229,17 @@ def gear_hole_counts(args) -> list:
         counts = [int(v) for v in str(text).split(",") if v.strip()]
     except ValueError:
         raise ValueError(f"--gear-holes: expected integers or a comma list, got {text!r}") from None
-    if not counts or any(not 1 <= n <= 36 for n in counts) or len(set(counts)) != len(counts):
-        raise ValueError(f"--gear-holes: expected distinct hole counts within 1–36, got {text!r}")
+    if not counts or len(set(counts)) != len(counts):  # each count's range: the configuration's
+        raise ValueError(f"--gear-holes: expected distinct hole counts, got {text!r}")
     return counts
 
 
 def hole_count(args, n_holes) -> int:
     """``--holes`` (1 or ``all``) as the number of holes a design is evaluated in."""
+    from gearpd_jax.config import SimulationConfig
+
     text = str(getattr(args, "holes", "1")).strip()
-    n = 8 if n_holes is None else n_holes
+    n = SimulationConfig.gear_holes if n_holes is None else n_holes
     if text == "all":
         return n
     try:
@@ -299,6 +301,16 @@ def _run_hole_counts(args, counts) -> dict:
         if args.out:
             a.out = os.path.join(args.out, f"gear_holes_{n}")
             check_out_dir(a.out, patterns=OPTIMIZE_FILES, overwrite=overwrite)
+        # each count's model checked now, not after the searches before it: its options, and
+        # its holes on the gear (GearPair refuses holes that overlap their neighbours)
+        cfg = spec_from_args(a).base_config(a.diameter_mm, a.fill, a.restitution)
+        from gearpd_jax.gear.torsional import preset
+
+        try:
+            preset(cfg.gear_preset).gear.with_holes(cfg.hole_diameter_mm * 1e-3,
+                                                    cfg.hole_radius_mm * 1e-3, n_holes=n)
+        except ValueError as e:
+            raise ValueError(f"--gear-holes: {e}") from None
         subs.append(a)
     results = [_run_one(a) for a in subs]
     sense = 1 if results[0]["objective"]["sense"] == "maximise" else -1
@@ -354,13 +366,9 @@ def _run_one(args) -> dict:
     if rolling is not None:
         start["rolling_friction"] = rolling
     base = spec.base_config(args.diameter_mm, args.fill, args.restitution)
-    for v, (flag, field) in EXTRA.items():
+    for v, (_flag, field) in EXTRA.items():
         if v in vary:
             start[v] = float(getattr(base, field))
-            lo, hi = BOUNDS[v]
-            if not lo <= start[v] <= hi:
-                raise ValueError(f"{flag}: {start[v]:g} is outside the design bounds [{lo:g}, "
-                                 f"{hi:g}] of {v}")
     mix = getattr(args, "mix", None)
     if "mix" in vary and mix is None:
         mix = 0.5
@@ -371,11 +379,11 @@ def _run_one(args) -> dict:
     if d2 is not None:
         start["diameter2"] = d2
         start["mix"] = 0.5 if mix is None else mix
-        for v, flag in MIXED.items():
-            lo, hi = BOUNDS[v]
-            if not lo <= start[v] <= hi:
-                raise ValueError(f"{flag}: {start[v]:g} is outside the design bounds [{lo:g}, "
-                                 f"{hi:g}] of {v}")
+    for v, flag in {**{v: f for v, (f, _) in EXTRA.items()}, **MIXED}.items():
+        lo, hi = BOUNDS[v]
+        if v in start and not lo <= start[v] <= hi:
+            raise ValueError(f"{flag}: {start[v]:g} is outside the design bounds [{lo:g}, "
+                             f"{hi:g}] of {v}")
     beyond = [v for v in vary if v in EXTRA or v in MIXED] or (["a two-size bed"] if d2 else [])
     if args.compare_bruteforce and beyond:
         raise ValueError("--compare-bruteforce: the grid spans --grid-mm × --grid-fill × "

@@ -152,8 +152,7 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
         raise ValueError(f"vary: {missing[0]!r} has no start value in start")
     # The fill's box bound is the mass budget's where the budget does not move with a varied
     # variable; otherwise every iterate is projected onto it (DesignProblem.project).
-    moving = any(v in vary for v in ("density", "hole_diameter", "hole_depth"))
-    bounds = dict(BOUNDS) if moving else problem.bounds(start)
+    bounds = dict(BOUNDS) if problem.budget_moves(vary) else problem.bounds(start)
     sense = problem.sense
     problem.check_design(start)
     if transform not in TRANSFORMS:

@@ -424,7 +424,7 @@ def test_search_over_the_hole_stays_feasible_and_reaches_the_rim_vertex():
     assert res.design["pitch_radius"] == pytest.approx(r_star, abs=0.05)
     assert res.design["hole_diameter"] == pytest.approx(2 * r_star * s - 4.5, abs=0.05)
     for x in centres:
-        lig = prob.ligaments(D.design_dict(x))
+        lig = prob.ligaments(dict(zip(D.VARIABLES, x)))
         assert min(lig["bore"], lig["root"], lig["neighbour"]) >= 4.5 - 1e-9
     assert res.value == pytest.approx(res.design["hole_diameter"] + res.design["pitch_radius"])
 

@@ -513,20 +513,27 @@ def test_cli_workers_reach_the_search_stencils(monkeypatch, capsys):
 
 
 
+def _point_spy(monkeypatch, cost):
+    """Replace the estimator by one that records (design point, varied names) and returns a
+    flat estimate of 20 particles; the list of records."""
+    import numpy as np
+
+    seen = []
+
+    def spy(name, spec, x, vary, **_):
+        seen.append((tuple(x), tuple(vary)))
+        return GradientEstimate(1e-3, np.zeros(len(vary)), np.full(len(vary), 1e-9), cost, name,
+                                tuple(vary), value_stderr=1e-5, n_particles=20.0)
+
+    monkeypatch.setattr(search_mod, "estimate_gradient", spy)
+    return seen
+
+
 def test_cli_density_and_hole_variables_reach_the_search(monkeypatch, capsys):
     """``--vary density,hole_diameter,pitch_radius``: the estimator sees the design point with
     the options' start values (friction, rolling friction and depth from the configuration in
     between), the result names them with the hole's ligaments; bad starts name the option."""
-    seen = []
-
-    def spy(name, spec, x, vary, **_):
-        import numpy as np
-
-        seen.append((tuple(x), tuple(vary)))
-        return GradientEstimate(1e-3, np.zeros(len(vary)), np.full(len(vary), 1e-9), 7.0, name,
-                                tuple(vary), value_stderr=1e-5, n_particles=20.0)
-
-    monkeypatch.setattr(search_mod, "estimate_gradient", spy)
+    seen = _point_spy(monkeypatch, 7.0)
     base = ["--excitation", "sine", "--seeds", "2", "--no-progress", "--json", "--steps", "1",
             "--vary", "density,hole_diameter,pitch_radius", "--diameter-mm", "4"]
     assert optimize_main(base + ["--density", "11340", "--hole-diameter-mm", "16",
@@ -549,16 +556,7 @@ def test_cli_density_and_hole_variables_reach_the_search(monkeypatch, capsys):
 def test_cli_two_size_bed_reaches_the_search(monkeypatch, capsys):
     """``--diameter2-mm`` and ``--mix`` make a two-size design (fixed unless varied): the
     estimator sees the full design point; mix without the second diameter is refused."""
-    seen = []
-
-    def spy(name, spec, x, vary, **_):
-        import numpy as np
-
-        seen.append((tuple(x), tuple(vary)))
-        return GradientEstimate(1e-3, np.zeros(len(vary)), np.full(len(vary), 1e-9), 5.0, name,
-                                tuple(vary), value_stderr=1e-5, n_particles=20.0)
-
-    monkeypatch.setattr(search_mod, "estimate_gradient", spy)
+    seen = _point_spy(monkeypatch, 5.0)
     base = ["--excitation", "sine", "--seeds", "2", "--no-progress", "--json", "--steps", "1",
             "--diameter-mm", "5"]
     assert optimize_main(base + ["--vary", "diameter2,mix", "--diameter2-mm", "3"]) == 0
@@ -612,6 +610,13 @@ def test_cli_gear_hole_counts_one_search_each(monkeypatch, capsys, tmp_path):
                         (["--gear-holes", "6", "--holes", "8"], "--holes")):
         assert optimize_main(base + extra) == 2, extra
         assert f"error: {flag}:" in capsys.readouterr().err, extra
+    # every count is checked before the first search: 13 holes of 15 mm at 30 mm overlap
+    n_before = len(seen)
+    assert optimize_main(base + ["--gear-holes", "4,13", "--holes", "all"]) == 2
+    assert "error: --gear-holes: n_holes: 13 holes" in capsys.readouterr().err
+    assert len(seen) == n_before
+    assert optimize_main(base + ["--gear-holes", "4,40", "--holes", "all"]) == 2
+    assert "error: --gear-holes:" in capsys.readouterr().err and len(seen) == n_before
     with pytest.raises(ValueError, match="^holes: 3 is neither 1"):
         DesignSpec(holes=3)
 

@@ -71,6 +71,7 @@ import numpy as np
 
 from gearpd_jax.design.objective import (
     BOUNDS,
+    CONFIG_FIELD,
     HOLE_VARIABLES,
     RERUN_EXTRA_CAPACITY,
     DesignSpec,
@@ -283,8 +284,7 @@ class DesignProblem:
     @property
     def rim_mm(self) -> float:
         """The least material a hole leaves to the bore, the root circle and the next hole, mm
-        (``min_rim_mm``; default one module of the gear; the hole depth at most the face
-        width)."""
+        (``min_rim_mm``; default one module of the gear)."""
         return (float(self.min_rim_mm) if self.min_rim_mm is not None
                 else 1e3 * float(self.gear.module))
 
@@ -322,9 +322,14 @@ class DesignProblem:
         if "hole_depth" in vary:
             face = 1e3 * float(self.gear.face_width)
             out["hole_depth"] = min(out["hole_depth"], face)
-        if self.max_added_mass_g is not None and any(v in vary for v in _MASS_VARIABLES[1:]):
+        if self.budget_moves(vary):
             out = self._project_mass(out, vary, b)
         return out
+
+    def budget_moves(self, vary) -> bool:
+        """Whether the mass budget's fill bound moves with a varied variable (density, the
+        hole's size): then :meth:`project` holds each iterate to the budget, not a box bound."""
+        return self.max_added_mass_g is not None and any(v in vary for v in _MASS_VARIABLES[1:])
 
     def _project_rim(self, design: dict, hv, b) -> dict:
         cfg = self._config(design)
@@ -380,7 +385,7 @@ class DesignProblem:
                 return out
             if v not in vary:
                 continue
-            cur = out[v] if v in out else getattr(self._config(out), _CONFIG[v])
+            cur = out[v] if v in out else getattr(self._config(out), CONFIG_FIELD[v])
             ratio = budget / mass
             new = cur * (math.sqrt(ratio) if v == "hole_diameter" else ratio)
             out[v] = max(b[v][0], new)
@@ -641,8 +646,6 @@ __all__ = ["AGGREGATES", "OBJECTIVES", "DesignProblem", "Objective", "StencilVal
 
 #: What the mass budget's projection lowers, in this order (the first varied one).
 _MASS_VARIABLES = ("fill", "density", "hole_depth", "hole_diameter")
-_CONFIG = {"fill": "fill", "density": "density", "hole_depth": "hole_depth_mm",
-           "hole_diameter": "hole_diameter_mm"}
 
 
 @functools.lru_cache(maxsize=16)

@@ -82,7 +82,7 @@ from gearpd_jax.steady import cycle_time, per_cycle_series, revolution_cycles, s
 #: Bounds of the design variables (physical units: diameter, hole_diameter, hole_depth and
 #: pitch_radius in mm, density in kg/m³, the rest dimensionless). Density: from aluminium-like
 #: (2 000) to tungsten alloy (19 000); the hole's depth at most the paper gear's face width
-#: (30 mm). The hole's rim constraints on the gear are :func:`gearpd_jax.design.goals.rim_limits`.
+#: (30 mm). The hole's rim constraints on the gear: :meth:`gearpd_jax.design.goals.DesignProblem.project`.
 BOUNDS = {
     "diameter": (1.0, 9.0),
     "fill": (0.2, 0.95),
@@ -108,8 +108,6 @@ CONFIG_FIELD = {"diameter": "diameter_mm", "fill": "fill", "restitution": "resti
 #: The design entries that change the hole (the packing and the pair-list box then follow
 #: the stencil's smallest and largest hole, :func:`prepare`).
 HOLE_VARIABLES = ("hole_diameter", "hole_depth", "pitch_radius")
-#: The entries of a two-size bed: the second diameter (mm) and its number fraction.
-MIXED_VARIABLES = ("diameter2", "mix")
 
 
 def to_physical(u, name):
@@ -156,11 +154,6 @@ def design_tuple(*x) -> tuple:
     while x and x[-1] is None:
         x = x[:-1]
     return x
-
-
-def design_dict(x) -> dict:
-    """``{name: value}`` of a design point (:data:`VARIABLES` order)."""
-    return {name: float(v) for name, v in zip(VARIABLES, x)}
 
 
 def stderr_of_mean(a) -> float:
