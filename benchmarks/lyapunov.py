@@ -7,7 +7,7 @@ estimates at five points of the window (convergence), the number of positive exp
 Kaplan–Yorke dimension of the K exponents measured. Not a test.
 
     python benchmarks/lyapunov.py [--cases 5:gear,5:sine] [--k 4] [--renorms 4000]
-                                  [--out benchmarks/results/lyapunov_2026-12-17.json]
+                                  [--rpm 600] [--gear-preset xiao2016] [--out benchmarks/results/lyapunov_2026-12-17.json]
 """
 
 from __future__ import annotations
@@ -26,18 +26,21 @@ setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
 
 
 def run_case(d_mm: float, excitation: str, k: int, renorms: int, transient: int, settle: float,
-             seed: int = 0):
+             seed: int = 0, rpm: float = 600.0, gear_preset: str | None = None):
     import gearpd_jax as gp
     from gearpd_jax.design.lyapunov import dem_lyapunov
 
+    more = {} if gear_preset is None else {"gear_preset": gear_preset}
     cfg = gp.SimulationConfig(diameter_mm=d_mm, excitation=excitation, sine_accel=500.0,
-                              sine_freq=240.0, settle=settle, duration=0.002, seed=seed)
+                              sine_freq=240.0, settle=settle, duration=0.002, seed=seed,
+                              rpm=rpm, **more)
     res = gp.simulate(cfg, progress=False, log=lambda m: None)
     settled = float(res.summary["settle_s"])
     t0 = time.perf_counter()
     r = dem_lyapunov(res.model, res.state, k, 1, renorms, transient=transient)
     marks = [int(f * renorms) - 1 for f in (0.2, 0.4, 0.6, 0.8, 1.0)]
     return {"diameter_mm": d_mm, "excitation": excitation, "seed": seed, "rpm": cfg.rpm,
+            "gear_preset": cfg.gear_preset,
             "load_class": cfg.load_class, "n_particles": res.model.n, "k": k,
             "settle": settle, "settle_s": settled,
             "settle_capped": res.summary.get("settle_capped"), "window_s": r.time, "dt_s": float(res.model.dt),
@@ -59,6 +62,9 @@ def main(argv=None):
     p.add_argument("--settle", type=settle_arg, default=0.03,
                    help="settle before the tangents start: a time, s, or auto (until the "
                         "dissipation per cycle is stationary, as simulate's default)")
+    p.add_argument("--rpm", type=float, default=600.0)
+    p.add_argument("--gear-preset", default=None, help="the gear excitation's preset (default: "
+                                                       "the configuration's)")
     p.add_argument("--out", default=os.path.join(os.path.dirname(__file__), "results",
                                                  "lyapunov_2026-12-17.json"))
     a = p.parse_args(argv)
@@ -70,7 +76,7 @@ def main(argv=None):
     for item in a.cases.split(","):
         d, exc, *seed = item.split(":")
         row = run_case(float(d), exc, a.k, a.renorms, a.transient, a.settle,
-                       int(seed[0]) if seed else 0)
+                       int(seed[0]) if seed else 0, a.rpm, a.gear_preset)
         rows.append(row)
         print(json.dumps({k: row[k] for k in ("diameter_mm", "excitation", "n_particles",
                                               "window_s", "exponents_per_s", "n_positive",

@@ -506,13 +506,11 @@ def _run(args, spec, problem, start, vary, grid, grid_fill, grid_rest, opts, tar
         if v in res.design:
             out["optimum"][v if v in ("density", "mix") else f"{v}_mm"] = res.design[v]
     if target is not None:  # the optimum's figure from an ensemble that meets the target
-        from gearpd_jax.design.objective import evaluate_to_target
+        from gearpd_jax.design.objective import design_arguments, evaluate_to_target
 
         t_ev = time.perf_counter()
-        xo = spec.point(res.design)
-        ev = evaluate_to_target(spec, *xo[:3], xo[3] if len(xo) > 3 else None,
-                                target_stderr=target, max_seeds=max_seeds,
-                                rolling_friction=xo[4] if len(xo) > 4 else None, rest=xo[5:])
+        entries, kw = design_arguments(spec.point(res.design))
+        ev = evaluate_to_target(spec, *entries, target_stderr=target, max_seeds=max_seeds, **kw)
         out["wall_s"]["target_stderr"] = time.perf_counter() - t_ev
         out["optimum"].update(dissipated_per_cycle_J=ev.dissipated_per_cycle_J,
                               stderr_per_cycle_J=ev.stderr_per_cycle_J, seeds=len(ev.per_seed_J),

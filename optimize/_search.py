@@ -63,6 +63,7 @@ from gearpd_jax.design.goals import DesignProblem
 from gearpd_jax.design.objective import (
     BOUNDS,
     DesignSpec,
+    design_arguments,
     evaluate_design,
     evaluate_to_target,
 )
@@ -297,12 +298,8 @@ def search(spec: DesignSpec, start: dict, vary=("diameter",), *, estimator="fd",
     if not math.isfinite(best_se):
         # Standard error of the objective at the best design: an ensemble evaluation (the
         # estimators without one differentiate the one-point dissipation only).
-        xb = point(best[1])
-        more: dict = dict(_rolling(xb[4] if len(xb) > 4 else None))
-        if len(xb) > 5:
-            more["rest"] = tuple(xb[5:])
-        d_b, f_b, e_b = xb[:3]
-        ev = evaluate_design(problem.spec, d_b, f_b, e_b, xb[3] if len(xb) > 3 else None, **more)
+        entries, kw = design_arguments(point(best[1]))
+        ev = evaluate_design(problem.spec, *entries, **kw)
         total_cost += 1.0
         best_value, best_se = ev.dissipated_per_cycle_J, ev.stderr_per_cycle_J
         n_best = float(ev.n_particles)

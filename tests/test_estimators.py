@@ -89,6 +89,79 @@ def test_windowed_estimator_finite_and_consistent_with_ensemble_fd():
     assert 0.1 < w.grad[0] / fd.grad[0] < 10.0, (w, fd)
 
 
+def _geometry(pos, radius, idx, depth=10e-3):
+    from types import SimpleNamespace as NS
+
+    from gearpd_jax.dem.cavity import Cavity
+    pos = jnp.asarray(pos, float)
+    model = NS(n=pos.shape[0], occupancy=None, cavity=Cavity(radius=7.5e-3, depth=depth),
+               radius=jnp.full((pos.shape[0],), radius))
+    return model, NS(pos=pos, pairs=NS(idx=jnp.asarray(idx, jnp.int32)))
+
+
+def test_transport_tangent_closed_forms():
+    r = 2e-3  # per mm of diameter the radius grows by 0.5 mm
+    # a sphere resting on the bottom plate rises by the radius' growth
+    model, s = _geometry([[0.0, 0.0, -5e-3 + r - 1e-7]], r, [[0], [1]])
+    np.testing.assert_allclose(E.transport_tangent(model, s), [[0.0, 0.0, 0.5e-3]], atol=1e-12)
+    # two touching spheres away from every wall move apart symmetrically
+    model, s = _geometry([[-r + 5e-8, 0.0, 0.0], [r - 5e-8, 0.0, 0.0]], r, [[0], [1]])
+    np.testing.assert_allclose(E.transport_tangent(model, s),
+                               [[-0.5e-3, 0.0, 0.0], [0.5e-3, 0.0, 0.0]], rtol=1e-6, atol=1e-12)
+    # a sphere in the corner of the mantle and the bottom plate moves in and up
+    model, s = _geometry([[7.5e-3 - r + 1e-7, 0.0, -5e-3 + r - 1e-7]], r, [[0], [1]])
+    np.testing.assert_allclose(E.transport_tangent(model, s), [[-0.5e-3, 0.0, 0.5e-3]],
+                               atol=1e-12)
+    # a sphere touching nothing stays
+    model, s = _geometry([[0.0, 0.0, 0.0]], r, [[0], [1]])
+    np.testing.assert_allclose(E.transport_tangent(model, s), [[0.0, 0.0, 0.0]], atol=1e-15)
+
+
+def test_transported_window_start_keeps_the_settled_overlaps():
+    """On a bed pressed to the wall by the rotation the transport removes most of the overlaps'
+    growth a frozen resize causes (weighted least squares: never more), leaves a derivative in e
+    unchanged, and gives a finite window derivative in d."""
+    from gearpd_jax.dem.cavity import wall_geometry
+    from gearpd_jax.dem.smooth import safe_norm
+    spec = D.DesignSpec(rpm=600, excitation="none", seeds=(0,), settle=0.01, duration=1e-3,
+                        config={"hole_depth_mm": 15.0, "overlap_smoothing": 1e-8})
+    prep = D.prepare(spec, [X0])
+    x = jnp.asarray(X0)
+    states = eqx.filter_jit(E.settled_states)(prep, x)
+    s = jax.tree_util.tree_map(lambda a: a[0, 0], states)
+    model = D.design_model(prep, x, prep.angles[0])
+    t = E.transport_tangent(model, s)
+    n = model.n
+    i, j = s.pairs.idx
+    ic, jc = jnp.minimum(i, n - 1), jnp.minimum(j, n - 1)
+
+    def overlaps(pos, rr):
+        return jnp.concatenate([jnp.where(j < n, rr[ic] + rr[jc] - safe_norm(pos[ic] - pos[jc]), -1.0),
+                                wall_geometry(model.cavity, pos, rr)[0].ravel()])
+
+    o = overlaps(s.pos, model.radius)
+    w = model.occupancy
+    weight = jnp.concatenate([jnp.where(j < n, w[ic] * w[jc], 0.0), jnp.repeat(w, 3)])
+    weight = jnp.where(o > 0, weight, 0.0)
+    assert int(jnp.sum(weight > 0)) >= n  # a bed in contact
+    dr = jnp.full_like(model.radius, 0.5e-3)
+    frozen = jax.jvp(lambda rr: overlaps(s.pos, rr), (model.radius,), (dr,))[1]
+    moved = jax.jvp(overlaps, (s.pos, model.radius), (t, dr))[1]
+    res = lambda v: float(jnp.sqrt(jnp.sum(weight * v ** 2)))  # noqa: E731
+    assert res(moved) < 0.5 * res(frozen), (res(moved), res(frozen))
+
+    fprep = E._forward_mode(prep)
+
+    def window_grad(k, start):
+        return np.asarray(jax.jacfwd(lambda xv: E.window_objective(
+            fprep, x.at[k].set(xv), states, 2, False, start))(x[k]))
+
+    np.testing.assert_array_equal(window_grad(2, "transported"), window_grad(2, "frozen"))
+    assert np.all(np.isfinite(window_grad(0, "transported")))
+    with pytest.raises(ValueError, match="^start:"):
+        E.estimate_gradient("windowed", spec, X0, vary=("diameter",), start="dilated")
+
+
 def test_unknown_estimator_and_variable_are_value_errors():
     spec = D.DesignSpec(excitation="sine")
     with pytest.raises(ValueError, match="^estimator:"):

@@ -553,6 +553,32 @@ def test_cli_density_and_hole_variables_reach_the_search(monkeypatch, capsys):
         assert f"error: {flag}:" in capsys.readouterr().err, extra
 
 
+def test_cli_target_stderr_evaluates_the_optimums_full_design_point(monkeypatch, capsys):
+    """``--target-stderr``: the optimum's figure comes from :func:`evaluate_to_target` at the
+    whole design point (density and hole entries included), and the result reports it."""
+    from gearpd_jax.design import objective as D
+    from gearpd_jax.design.objective import Evaluation
+
+    _point_spy(monkeypatch, 7.0)
+    calls = []
+
+    def to_target(spec, *entries, target_stderr, max_seeds, **kw):
+        calls.append((entries, kw, target_stderr, max_seeds))
+        return Evaluation(entries, 2e-3, 1e-4, 0.0, [0.0] * 6, 20.0, 20)
+
+    monkeypatch.setattr(D, "evaluate_to_target", to_target)
+    argv = ["--excitation", "sine", "--seeds", "2", "--no-progress", "--json", "--steps", "1",
+            "--vary", "density", "--diameter-mm", "4", "--density", "11340",
+            "--target-stderr", "0.05", "--max-seeds", "16"]
+    assert optimize_main(argv) == 0
+    out = json.loads(capsys.readouterr().out)
+    (entries, kw, target, max_seeds), = calls
+    assert entries == (4.0, 0.6, 0.7, 0.3) and target == 0.05 and max_seeds == 16
+    assert kw == {"rolling_friction": 0.0, "rest": (11340.0,)}
+    o = out["optimum"]
+    assert (o["dissipated_per_cycle_J"], o["seeds"], o["target_stderr"]) == (2e-3, 6, 0.05)
+
+
 def test_cli_two_size_bed_reaches_the_search(monkeypatch, capsys):
     """``--diameter2-mm`` and ``--mix`` make a two-size design (fixed unless varied): the
     estimator sees the full design point; mix without the second diameter is refused."""

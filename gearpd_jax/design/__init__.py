@@ -3,7 +3,8 @@
 :mod:`.cases` (a grid of :func:`~gearpd_jax.simulate` runs, resumable), :mod:`.objective` (the
 design relaxation and the ensemble objective), :mod:`.estimators` (gradient estimators of it),
 :mod:`.batch` (one compiled batch over speeds × seeds × holes), :mod:`.lyapunov` (Lyapunov
-exponents of the bed, Benettin's method), :mod:`.sweeps` (resumable speed ×
+exponents of the bed, Benettin's method), :mod:`.likelihood` (what a likelihood-ratio gradient
+would cost: the score's variance from the direct force derivatives), :mod:`.sweeps` (resumable speed ×
 diameter sweeps) and :mod:`.tables` (ensemble statistics and sweep tables).
 """
 

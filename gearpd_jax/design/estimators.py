@@ -35,7 +35,10 @@ simulation-equivalents (one ensemble forward evaluation of one design at one ope
   each (held constant, ``stop_gradient``) the forward-mode derivative of the dissipation over a short
   window of W blocks is taken, averaged over windows and members, and scaled to the measurement
   window. Short windows keep the tangent bounded; the price is a bias: it ignores how the design
-  changes the state the windows start from (the bed's statistical steady state).
+  changes the state the windows start from (the bed's statistical steady state). With
+  ``start="transported"`` the window's tangent in d starts from the bed moved with the growing
+  spheres (:func:`transport_tangent`: every touching contact keeps its overlap) instead of
+  resized in place.
 """
 
 from __future__ import annotations
@@ -49,6 +52,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from gearpd_jax.dem.cavity import wall_geometry
+from gearpd_jax.dem.smooth import safe_norm
 from gearpd_jax.design.goals import DesignProblem
 from gearpd_jax.design.objective import (
     BOUNDS,
@@ -307,18 +312,64 @@ def advance_states(prep: Prepared, x, states, blocks: int):
     return jax.vmap(jax.vmap(one, in_axes=(0, 0)), in_axes=(0, None))(states, prep.angles)
 
 
-def window_objective(prep: Prepared, x, states, blocks: int, checkpoint: bool = True):
+#: Tikhonov weight of :func:`transport_tangent`'s least squares (unitless, against ≈ the number
+#: of contacts per coordinate): a sphere touching nothing stays where it is.
+TRANSPORT_RIDGE = 1e-10
+
+
+def transport_tangent(model, s):
+    """∂pos/∂d (N, 3), m per mm of diameter: the position change that keeps every touching
+    contact's overlap (pairs and walls, weighted by their slot weights, Model.occupancy) as the
+    spheres grow with ``d``, in the least-squares sense (a settled bed has more contacts than
+    coordinates), ridge-regularised by :data:`TRANSPORT_RIDGE`. A design-consistent start for
+    a windowed tangent in d: resizing the spheres of a frozen state would instead change every
+    overlap by Δd/2 per contact."""
+    n = model.n
+    i, j = s.pairs.idx[0], s.pairs.idx[1]
+    valid = j < n
+    ic, jc = jnp.minimum(i, n - 1), jnp.minimum(j, n - 1)
+    w = model.occupancy if model.occupancy is not None else jnp.ones(n, s.pos.dtype)
+
+    def overlaps(pos, r):
+        pair = r[ic] + r[jc] - safe_norm(pos[ic] - pos[jc])
+        wall = wall_geometry(model.cavity, pos, r)[0]
+        return jnp.concatenate([pair, wall.ravel()])
+
+    pos, r = s.pos, model.radius
+    o = overlaps(pos, r)
+    weight = jnp.concatenate([jnp.where(valid, w[ic] * w[jc], 0.0), jnp.repeat(w, 3)])
+    weight = jnp.where(o > 0, weight, 0.0)
+    a = jax.jacfwd(overlaps)(pos, r).reshape(o.shape[0], 3 * n)  # ∂o/∂pos
+    b = jax.jvp(lambda rr: overlaps(pos, rr), (r,), (jnp.full_like(r, 0.5e-3),))[1]  # ∂o/∂d
+    lhs = a.T @ (weight[:, None] * a) + TRANSPORT_RIDGE * jnp.eye(3 * n, dtype=pos.dtype)
+    return jnp.linalg.solve(lhs, -(a.T @ (weight * b))).reshape(n, 3)
+
+
+def window_objective(prep: Prepared, x, states, blocks: int, checkpoint: bool = True,
+                     start: str = "frozen"):
     """Dissipation (S,) summed over holes over ``blocks`` blocks from the member ``states`` held
-    fixed (``stop_gradient``): the short-horizon function the pathwise derivative is exact for."""
+    fixed (``stop_gradient``): the short-horizon function the pathwise derivative is exact for.
+    ``start="transported"``: the window starts from the state moved with the diameter
+    (:func:`transport_tangent`, the positions' tangent; the primal is the same state)."""
     def one(s, a):
         s = jax.lax.stop_gradient(s)
-        end = measure_member(design_model(prep, x, a), s, blocks, checkpoint, prep.backend)[1].dissipated
+        model = design_model(prep, x, a)
+        if start == "transported":
+            t = jax.lax.stop_gradient(transport_tangent(model, s))
+            dd = x[0] - jax.lax.stop_gradient(x[0])  # 0, with the diameter's tangent
+            s = eqx.tree_at(lambda st: st.pos, s, s.pos + t * dd)
+        end = measure_member(model, s, blocks, checkpoint, prep.backend)[1].dissipated
         return end - s.ledger.dissipated
     tot = jax.vmap(jax.vmap(one, in_axes=(0, 0)), in_axes=(0, None))(states, prep.angles)
     return jnp.sum(tot, axis=1)
 
 
-def _windowed(spec, x, vary, window_blocks=10, windows=4, prep=None):
+WINDOW_STARTS = ("frozen", "transported")
+
+
+def _windowed(spec, x, vary, window_blocks=10, windows=4, prep=None, start="frozen"):
+    if start not in WINDOW_STARTS:
+        raise ValueError(f"start: expected one of {WINDOW_STARTS}, got {start!r}")
     x = jnp.asarray(x, float)
     prep = prep if prep is not None else prepare(spec, [_design_tuple(x)])
     idx = jnp.asarray([INDEX[v] for v in vary])
@@ -334,7 +385,7 @@ def _windowed(spec, x, vary, window_blocks=10, windows=4, prep=None):
     @eqx.filter_jit
     def window_grad(x, states):
         return jax.jacfwd(lambda xv: window_objective(fprep, x.at[idx].set(xv), states,
-                                                      window_blocks, False))(x[idx])  # (S, k)
+                                                      window_blocks, False, start))(x[idx])  # (S, k)
 
     s0 = settled(prep, x)
     jax.block_until_ready(window_grad(x, s0))  # compile
@@ -370,7 +421,9 @@ def estimate_gradient(name: str, spec: DesignSpec, x, vary=("diameter",), **opti
         vary: names of the variables to differentiate.
         options: estimator options — ``fd``: ``h_rel`` (step relative to the value, default
             :data:`DEFAULT_STEP_REL` = 0.05; one-sided at a bound); ``spsa``: ``c_rel`` (relative,
-            0.05), ``directions``, ``seed``; ``windowed``: ``window_blocks``, ``windows``;
+            0.05), ``directions``, ``seed``; ``windowed``: ``window_blocks``, ``windows``,
+            ``start`` (``"frozen"``, or ``"transported"``: each window's tangent in d starts
+            from the bed moved with the spheres, :func:`transport_tangent`);
             ``forward``/``reverse``: none. ``fd`` and ``spsa`` also take ``problem``: a
             :class:`gearpd_jax.design.goals.DesignProblem` (objective, operating points,
             aggregate, mass budget) whose per-seed values they difference (default: the

@@ -75,6 +75,7 @@ from gearpd_jax.design.objective import (
     HOLE_VARIABLES,
     RERUN_EXTRA_CAPACITY,
     DesignSpec,
+    design_arguments,
     design_counts,
     per_cycle,
     rerun_cadence,
@@ -492,9 +493,9 @@ class DesignProblem:
             batch = prepare_speeds(self.spec, self.points, designs, settings=settings,
                                    extra_capacity=extra)
             try:
-                evs = [evaluate_speeds(self.spec, self.points, *x[:4], batch=batch, devices=1,
-                                       rolling_friction=x[4] if len(x) > 4 else None, rest=x[5:])
-                       for x in designs]
+                evs = [evaluate_speeds(self.spec, self.points, *entries, batch=batch, devices=1,
+                                       **kw)
+                       for entries, kw in map(design_arguments, designs)]
             except FloatingPointError:
                 if attempt:
                     raise
@@ -765,8 +766,8 @@ def _batch_task(item, *, problem: DesignProblem, designs, settings: dict, extra:
                      batch.models, batch.settings)  # the ensemble of this seed alone
     x = designs[j]
     try:
-        ev = evaluate_speeds(spec, points, *x[:4], batch=one, devices=1,
-                             rolling_friction=x[4] if len(x) > 4 else None, rest=x[5:])
+        entries, kw = design_arguments(x)
+        ev = evaluate_speeds(spec, points, *entries, batch=one, devices=1, **kw)
     except FloatingPointError as e:
         return {"error": str(e)}
     centre = j == 0
