@@ -159,10 +159,15 @@ def design_tuple(*x) -> tuple:
 def design_arguments(x) -> tuple[tuple, dict]:
     """Design point ``x`` (:data:`VARIABLES` order) as :func:`evaluate_design`,
     :func:`evaluate_to_target` and :func:`gearpd_jax.design.batch.evaluate_speeds` take it:
-    ``((d, ψ, e, μ or None), {"rolling_friction": μ_r or None, "rest": (ρ, …)})``."""
+    ``((d, ψ, e, μ or None), {"rolling_friction": μ_r, "rest": (ρ, …)})``, each keyword only
+    where ``x`` has the entry."""
     x = tuple(x)
-    return ((*x[:3], x[3] if len(x) > 3 else None),
-            {"rolling_friction": x[4] if len(x) > 4 else None, "rest": x[5:]})
+    kw: dict = {}
+    if len(x) > 4:
+        kw["rolling_friction"] = x[4]
+    if len(x) > 5:
+        kw["rest"] = x[5:]
+    return (*x[:3], x[3] if len(x) > 3 else None), kw
 
 
 def stderr_of_mean(a) -> float:
