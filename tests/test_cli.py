@@ -115,14 +115,15 @@ def test_size_is_estimated_and_too_large_refused(capsys, monkeypatch):
 def test_ctrl_c_exits_130_and_keeps_the_rows(tmp_path):
     out = tmp_path / "rows.jsonl"
     cmd = [sys.executable, "-m", "gearpd_jax.cli", "cases", "--out", str(out),
-           "--diameters-mm", "3", "--hole-depth-mm", "10", "--rpm", "600:1200:2", "--seeds", "1",
+           "--diameters-mm", "3", "--hole-depth-mm", "10", "--rpm", "600:1200:20", "--seeds", "1",
            "--excitation", "sine", "--settle", "5e-4", "--duration", "5e-4", "--no-progress"]
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    # A job started in the background by a shell without job control inherits SIGINT ignored,
+    # and Python then keeps it ignored: give the child the default disposition.
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     t0 = time.time()
-    # 301 cases: once compiled a case takes a fraction of a second, so the grid must be long
-    # enough that the interrupt arrives while it runs
     while (not out.exists() or len(out.read_text().splitlines()) < 2) and time.time() - t0 < 300:
-        time.sleep(0.05)
+        time.sleep(0.2)
     assert p.poll() is None, p.communicate()[1]
     p.send_signal(signal.SIGINT)
     err = p.communicate(timeout=120)[1]
