@@ -114,13 +114,15 @@ def test_size_is_estimated_and_too_large_refused(capsys, monkeypatch):
 
 def test_ctrl_c_exits_130_and_keeps_the_rows(tmp_path):
     out = tmp_path / "rows.jsonl"
-    cmd = [sys.executable, "-m", "gearpd_jax.cli", "cases", "--out", str(out),
+    # A job started in the background by a shell without job control inherits SIGINT ignored,
+    # and Python then keeps it ignored: the child installs Python's handler itself (a
+    # preexec_fn would fork the JAX-threaded test process).
+    boot = ("import runpy, signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+            "sys.argv[0] = 'gearpd'; runpy.run_module('gearpd_jax.cli', run_name='__main__')")
+    cmd = [sys.executable, "-c", boot, "cases", "--out", str(out),
            "--diameters-mm", "3", "--hole-depth-mm", "10", "--rpm", "600:1200:20", "--seeds", "1",
            "--excitation", "sine", "--settle", "5e-4", "--duration", "5e-4", "--no-progress"]
-    # A job started in the background by a shell without job control inherits SIGINT ignored,
-    # and Python then keeps it ignored: give the child the default disposition.
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     t0 = time.time()
     while (not out.exists() or len(out.read_text().splitlines()) < 2) and time.time() - t0 < 300:
         time.sleep(0.2)
