@@ -222,12 +222,7 @@ def _variable(a, v, group, c, windowed, sizes, wall_per_design):
             if k in every and -k in every:  # what a stencil whose minus side caps returns
                 est[name + " (capped side)"] = {"cost": 3.0,
                                                "samples": (every[k] - every[-k]) / (2 * k * h)}
-    for w in windowed:
-        if v in w["vary"]:
-            i = w["vary"].index(v)
-            est[f"windowed {w['window_blocks']}×{w['windows']} {w.get('start', 'frozen')}"] = {
-                "cost": w["cost_simulation_equivalents"],
-                "samples": np.asarray(w["samples"])[:, i], "wall_s": w["wall_s"]}
+    est.update(_windowed_rows(v, windowed))
     return {"h": h, "reference": ref, "reference_stderr": ref_se, "reference_kind": kind,
             "centre_mean_J_per_cycle": float(c.mean()),
             "centre_sd_seed_J_per_cycle": float(c.std(ddof=1)),
@@ -237,10 +232,28 @@ def _variable(a, v, group, c, windowed, sizes, wall_per_design):
             "capped_steps": sorted(set(rows) - set(ok)),
             "per_seed": {str(s_): ok[s_].tolist() for s_ in sorted(ok)},
             "means": {str(s_): float(every[s_].mean()) for s_ in sorted(every)},
-            "estimators": {name: {"cost_simulation_equivalents": e["cost"],
-                                  "wall_s": e.get("wall_s", e["cost"] * wall_per_design),
-                                  **_by_ensemble(e["samples"], ref, sizes, e["cost"])}
-                           for name, e in est.items()}}
+            "estimators": _scored(est, ref, sizes, wall_per_design)}
+
+
+def _windowed_rows(v, windowed):
+    """The windowed runs' per-seed derivatives in ``v``, as estimator entries."""
+    est = {}
+    for w in windowed:
+        if v in w["vary"]:
+            i = w["vary"].index(v)
+            est[f"windowed {w['window_blocks']}×{w['windows']} {w.get('start', 'frozen')}"] = {
+                "cost": w["cost_simulation_equivalents"],
+                "samples": np.asarray(w["samples"])[:, i], "wall_s": w["wall_s"]}
+    return est
+
+
+def _scored(est, ref, sizes, wall_per_design):
+    """Each estimator entry's cost, wall time (FD: its designs × the mean wall per design) and
+    its bias, spread and frontier against ``ref``."""
+    return {name: {"cost_simulation_equivalents": e["cost"],
+                   "wall_s": e.get("wall_s", e["cost"] * wall_per_design),
+                   **_by_ensemble(e["samples"], ref, sizes, e["cost"])}
+            for name, e in est.items()}
 
 
 def _two_sides(v, pv, windowed, sizes, wall_per_design):
@@ -261,12 +274,7 @@ def _two_sides(v, pv, windowed, sizes, wall_per_design):
         if plus is not None and minus is not None:
             est[name + " (two preparations)"] = {
                 "cost": 3.0, "samples": (np.asarray(plus) - np.asarray(minus)) / (2 * k * h)}
-    for w in windowed:
-        if v in w["vary"]:
-            i = w["vary"].index(v)
-            est[f"windowed {w['window_blocks']}×{w['windows']} {w.get('start', 'frozen')}"] = {
-                "cost": w["cost_simulation_equivalents"],
-                "samples": np.asarray(w["samples"])[:, i], "wall_s": w["wall_s"]}
+    est.update(_windowed_rows(v, windowed))
     return {"h": h, "reference": ref, "reference_stderr": ref_se,
             "reference_kind": "mean of the forward and the backward quadratic (two preparations)",
             "reference_t": ref / ref_se if ref_se > 0 else math.inf,
@@ -274,10 +282,7 @@ def _two_sides(v, pv, windowed, sizes, wall_per_design):
             "centre_sd_seed_J_per_cycle": fwd["centre_sd_seed_J_per_cycle"],
             "sides": {"forward": {k: fwd[k] for k in ("reference", "reference_stderr", "means")},
                       "backward": {k: bwd[k] for k in ("reference", "reference_stderr", "means")}},
-            "estimators": {name: {"cost_simulation_equivalents": e["cost"],
-                                  "wall_s": e.get("wall_s", e["cost"] * wall_per_design),
-                                  **_by_ensemble(e["samples"], ref, sizes, e["cost"])}
-                           for name, e in est.items()}}
+            "estimators": _scored(est, ref, sizes, wall_per_design)}
 
 
 def summary(a):
