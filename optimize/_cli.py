@@ -8,6 +8,7 @@ import math
 import os
 import sys
 import time
+from typing import TYPE_CHECKING, NamedTuple
 
 from gearpd_jax.cli.options import (
     add_cluster_arguments,
@@ -21,6 +22,10 @@ from gearpd_jax.cli.options import (
 from gearpd_jax.config import settle_arg
 from gearpd_jax.outputs import check_out_dir, check_plot_path
 
+if TYPE_CHECKING:  # the design modules import JAX; --help must not
+    from gearpd_jax.design.goals import DesignProblem
+    from gearpd_jax.design.objective import DesignSpec
+
 VARY = ("diameter", "fill", "restitution", "friction", "rolling_friction", "density",
         "hole_diameter", "hole_depth", "pitch_radius", "diameter2", "mix")
 #: A two-size bed's entries: design entries (fixed unless varied) whenever given.
@@ -33,11 +38,21 @@ EXTRA = {"density": ("--density", "density"), "hole_diameter": ("--hole-diameter
 # gearpd_jax.design.estimators.ESTIMATORS and gearpd_jax.design.goals.OBJECTIVES / AGGREGATES,
 # spelled out so that --help does not import JAX
 ESTIMATOR_CHOICES = ("fd", "spsa", "windowed", "forward", "reverse")
+WINDOW_START_CHOICES = ("frozen", "transported")  # gearpd_jax.design.estimators.WINDOW_STARTS
 OBJECTIVE_CHOICES = ("dissipation", "damping-effect", "carrier-rms", "specific-dissipation")
 AGGREGATE_CHOICES = ("mean", "worst", "pooled")
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``gearpd optimize``: the design point's and the estimator's
+    (:func:`add_design_arguments`), then the search's."""
+    add_design_arguments(p)
+    add_search_arguments(p)
+
+
+def add_design_arguments(p: argparse.ArgumentParser) -> None:
+    """The options that set a design point, its operating points and objective, the model, the
+    ensemble and the gradient estimator: shared by ``gearpd optimize`` and ``gearpd gradient``."""
     p.add_argument("--rpm", default="600",
                    help="gear speed, rev/min, or several: start:stop:step (inclusive) or a comma "
                         "list, e.g. 400:1200:200 (default 600); with several speeds or load "
@@ -70,16 +85,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="when the hole is varied: the least gear material between a hole and "
                         "the bore, the root circle and the next hole, mm (default: one module, "
                         "4.5 mm; the paper's 15 mm holes at 30 mm leave 12.5, 10.9 and 8.0 mm)")
-    p.add_argument("--compare-bruteforce", action="store_true",
-                   help="also evaluate the brute-force grid (--grid-mm × --grid-fill × "
-                        "--grid-restitution) on the same model and ensemble and report its optimum "
-                        "and the search/grid comparison")
     p.add_argument("--json", action="store_true", help="only the result object on stdout")
-    p.add_argument("--out", default=None, help="directory for result.json and iterates.jsonl "
-                   "(default: none)")
-    p.add_argument("--overwrite", action="store_true",
-                   help="replace the result.json and iterates.jsonl of an earlier run in --out "
-                        "(without it such a directory is refused)")
     p.add_argument("--diameter-mm", type=float, default=5.0,
                    help="start diameter, mm, within 1–9 (default 5)")
     p.add_argument("--fill", type=float, default=0.6,
@@ -94,24 +100,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--estimator", default="fd", choices=ESTIMATOR_CHOICES,
                    help="gradient estimator (default fd: central differences, one-sided with the "
                         "same step at a bound)")
-    p.add_argument("--plot", metavar="FILE.png", default=None,
-                   help="draw the search's iterates over the brute-force curve (gearpd_jax.plot_search; "
-                        "needs --compare-bruteforce; .png, .pdf or .svg)")
     p.add_argument("--step-rel", type=float, default=None,
                    help="fd / spsa: the difference step relative to each variable's value "
                         "(fd h = step × |x|; default 0.05, chosen from benchmarks/gradient_ensembles.py)")
-    p.add_argument("--steps", type=int, default=12, help="Adam iterations per start (default 12)")
-    p.add_argument("--starts", type=int, default=1,
-                   help="number of starts (multi-start; the given start, then 20–80 %% of each "
-                        "varied range; default 1)")
-    p.add_argument("--transform", default="box", choices=("box", "logistic"),
-                   help="search coordinate: 'box' = each varied variable scaled to [0, 1] (0 = lower, "
-                        "1 = upper bound), Adam steps projected onto the box, so bounds and corners "
-                        "are reachable; 'logistic' = x = lo + (hi - lo) sigmoid(u), always inside "
-                        "(default box)")
-    p.add_argument("--learning-rate", type=float, default=None,
-                   help="Adam step in the search coordinate (box: fraction of each variable's range "
-                        "per step; logistic: units of u); default 0.2 for box, 0.3 for logistic")
+    p.add_argument("--directions", type=int, default=None, metavar="N",
+                   help="spsa: random ±1 directions per gradient, 2 simulations each (default 4)")
+    p.add_argument("--window-start", default=None, choices=WINDOW_START_CHOICES,
+                   help="windowed: each window's tangent in d starts from the bed resized in "
+                        "place (frozen, default) or moved with the growing spheres so that "
+                        "touching contacts keep their overlaps (transported)")
+    p.add_argument("--windows", type=int, default=None, metavar="K",
+                   help="windowed: window starts over the measured span (default 4)")
+    p.add_argument("--window-blocks", type=int, default=None, metavar="W",
+                   help="windowed: pair-list blocks per differentiated window (default 10)")
     p.add_argument("--seeds", type=int, default=4, 
                    help="ensemble size (packings; default 4, `gearpd sweep` uses 2)")
     p.add_argument("--holes", default="1",
@@ -122,13 +123,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "a comma list compares hole counts: one search per count, with "
                         "--holes all, the best count reported (with --max-added-mass-g the "
                         "budget is shared by all the holes)")
-    add_target_arguments(p, "evaluate the optimum found (and each brute-force design) again with "
-                         "more seeds")
-    p.add_argument("--confirm-seeds", type=int, default=0, metavar="N",
-                   help="evaluate the search's optimum (and the grid's, with --compare-bruteforce) "
-                        "once more on N fresh packings (seeds --seeds … --seeds+N−1), so that "
-                        "the reported figure is not the best of noisy evaluations (default 0: "
-                        "no confirmation)")
     p.add_argument("--settle", type=settle_arg, default="auto",
                    help="auto (default: the settle a pilot run of the centre design needs to "
                         "reach a stationary dissipation per cycle, shared by its stencil) or a "
@@ -153,6 +147,43 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "(Young's modulus and Poisson ratio stay the --material's; default: "
                         "the material's, 7 850 for steel)")
     add_model_arguments(p)
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    add_cluster_arguments(p)
+
+
+def add_search_arguments(p: argparse.ArgumentParser) -> None:
+    """The search's own options (Adam, starts, the brute-force grid, outputs, confirmation)."""
+    p.add_argument("--compare-bruteforce", action="store_true",
+                   help="also evaluate the brute-force grid (--grid-mm × --grid-fill × "
+                        "--grid-restitution) on the same model and ensemble and report its optimum "
+                        "and the search/grid comparison")
+    p.add_argument("--out", default=None, help="directory for result.json and iterates.jsonl "
+                   "(default: none)")
+    p.add_argument("--overwrite", action="store_true",
+                   help="replace the result.json and iterates.jsonl of an earlier run in --out "
+                        "(without it such a directory is refused)")
+    p.add_argument("--plot", metavar="FILE.png", default=None,
+                   help="draw the search's iterates over the brute-force curve (gearpd_jax.plot_search; "
+                        "needs --compare-bruteforce; .png, .pdf or .svg)")
+    p.add_argument("--steps", type=int, default=12, help="Adam iterations per start (default 12)")
+    p.add_argument("--starts", type=int, default=1,
+                   help="number of starts (multi-start; the given start, then 20–80 %% of each "
+                        "varied range; default 1)")
+    p.add_argument("--transform", default="box", choices=("box", "logistic"),
+                   help="search coordinate: 'box' = each varied variable scaled to [0, 1] (0 = lower, "
+                        "1 = upper bound), Adam steps projected onto the box, so bounds and corners "
+                        "are reachable; 'logistic' = x = lo + (hi - lo) sigmoid(u), always inside "
+                        "(default box)")
+    p.add_argument("--learning-rate", type=float, default=None,
+                   help="Adam step in the search coordinate (box: fraction of each variable's range "
+                        "per step; logistic: units of u); default 0.2 for box, 0.3 for logistic")
+    add_target_arguments(p, "evaluate the optimum found (and each brute-force design) again with "
+                         "more seeds")
+    p.add_argument("--confirm-seeds", type=int, default=0, metavar="N",
+                   help="evaluate the search's optimum (and the grid's, with --compare-bruteforce) "
+                        "once more on N fresh packings (seeds --seeds … --seeds+N−1), so that "
+                        "the reported figure is not the best of noisy evaluations (default 0: "
+                        "no confirmation)")
     p.add_argument("--grid-mm", default="1:9:1",
                    help="brute-force diameters in mm, start:stop:step (inclusive) or a comma list, "
                         "within 1–9 mm (default 1:9:1)")
@@ -162,8 +193,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--grid-restitution", default=None,
                    help="brute-force restitution coefficients, start:stop:step or a comma list, "
                         "within 0.3–0.95 (default: none, --restitution fixed)")
-    p.add_argument("--no-progress", action="store_true", help="no progress bars")
-    add_cluster_arguments(p)
 
 
 def operating_points(args) -> list[tuple[float, int]]:
@@ -326,13 +355,32 @@ def _run_hole_counts(args, counts) -> dict:
     return out
 
 
-def _run_one(args) -> dict:
+class DesignOptions(NamedTuple):
+    """The checked options of a design point and its estimator (:func:`design_options`)."""
+
+    spec: DesignSpec
+    problem: DesignProblem
+    vary: tuple
+    start: dict  # {variable: value}: the design point (the search's start)
+    rolling: float | None
+    step_rel: float | None
+    opts: dict  # estimator options for gearpd_jax.design.estimators.estimate_gradient
+
+
+def design_options(args) -> DesignOptions:
+    """The design point, problem and estimator options of ``args`` (the options of
+    :func:`add_design_arguments`), every one checked before anything runs (``ValueError``
+    naming the option)."""
     from gearpd_jax.design.objective import BOUNDS, validate_design
 
     vary = tuple(v.strip() for v in args.vary.split(",") if v.strip())
+    if not vary:
+        raise ValueError("--vary: no design variable given")
     for v in vary:
         if v not in VARY:
             raise ValueError(f"--vary: unknown design variable {v!r}; expected some of {VARY}")
+    if len(set(vary)) != len(vary):
+        raise ValueError(f"--vary: a design variable is named twice in {args.vary!r}")
     rolling = getattr(args, "rolling_friction", None)
     if "rolling_friction" in vary and rolling is None:
         rolling = args.rolling_friction = 0.01
@@ -345,18 +393,14 @@ def _run_one(args) -> dict:
         raise ValueError(f"--{name}:{str(e).split(':', 1)[1]}") from None
     from gearpd_jax import cluster
 
-    flags = dict(workers_flag="--workers", scheduler_flag="--scheduler")
     distributed = cluster.check_options(getattr(args, "workers", None),
-                                        getattr(args, "scheduler", None), **flags)
-    if distributed and args.estimator not in ("fd", "spsa") and not args.compare_bruteforce:
+                                        getattr(args, "scheduler", None),
+                                        workers_flag="--workers", scheduler_flag="--scheduler")
+    if (distributed and args.estimator not in ("fd", "spsa")
+            and not getattr(args, "compare_bruteforce", False)):
         raise ValueError(f"--workers: the cluster runs the fd and spsa estimators' stencils and "
                          f"the brute-force grid (--compare-bruteforce); --estimator "
                          f"{args.estimator} runs in this process")
-    grid = parse_grid(args.grid_mm, "--grid-mm", "diameter", " mm")
-    grid_fill = (None if getattr(args, "grid_fill", None) is None
-                 else parse_grid(args.grid_fill, "--grid-fill", "fill"))
-    grid_rest = (None if getattr(args, "grid_restitution", None) is None
-                 else parse_grid(args.grid_restitution, "--grid-restitution", "restitution"))
     spec = spec_from_args(args)
     problem = problem_from_args(args, spec)
     spec = problem.spec
@@ -384,11 +428,6 @@ def _run_one(args) -> dict:
         if v in start and not lo <= start[v] <= hi:
             raise ValueError(f"{flag}: {start[v]:g} is outside the design bounds [{lo:g}, "
                              f"{hi:g}] of {v}")
-    beyond = [v for v in vary if v in EXTRA or v in MIXED] or (["a two-size bed"] if d2 else [])
-    if args.compare_bruteforce and beyond:
-        raise ValueError("--compare-bruteforce: the grid spans --grid-mm × --grid-fill × "
-                         "--grid-restitution of one-size beds at the fixed material and hole; a "
-                         f"search over {', '.join(beyond)} has no grid to compare with")
     try:
         problem.check_design(start, "--fill")
     except ValueError as e:  # the hole's variables by their options
@@ -400,6 +439,48 @@ def _run_one(args) -> dict:
         raise ValueError(f"--estimator: {args.estimator!r} differentiates the dissipation at one "
                          f"operating point; --objective {problem.objective} over "
                          f"{len(problem.points)} point(s) needs fd or spsa")
+    step_rel = getattr(args, "step_rel", None)
+    return DesignOptions(spec, problem, vary, start, rolling, step_rel,
+                         estimator_options(args, step_rel))
+
+
+def estimator_options(args, step_rel) -> dict:
+    """The options of ``--estimator`` (``--step-rel``, ``--directions``, ``--window-start``,
+    ``--windows``, ``--window-blocks``) as ``estimate_gradient``'s keywords; an option of
+    another estimator is refused naming it."""
+    name = args.estimator
+    if step_rel is not None and not (math.isfinite(step_rel) and 0 < step_rel < 0.5):
+        raise ValueError(f"--step-rel: expected a relative step in (0, 0.5), got {step_rel}")
+    if step_rel is not None and name not in ("fd", "spsa"):
+        raise ValueError(f"--step-rel: only the fd and spsa estimators take a step, not {name!r}")
+    opts = {} if step_rel is None else {"h_rel" if name == "fd" else "c_rel": step_rel}
+    own = {"--directions": ("directions", "spsa"), "--window-start": ("start", "windowed"),
+           "--windows": ("windows", "windowed"), "--window-blocks": ("window_blocks", "windowed")}
+    for flag, (key, owner) in own.items():
+        value = getattr(args, flag[2:].replace("-", "_"), None)
+        if value is None:
+            continue
+        if name != owner:
+            raise ValueError(f"{flag}: an option of the {owner} estimator, not of {name!r}")
+        if key != "start" and value < 1:
+            raise ValueError(f"{flag}: expected a positive integer, got {value}")
+        opts[key] = value
+    return opts
+
+
+def _run_one(args) -> dict:
+    grid = parse_grid(args.grid_mm, "--grid-mm", "diameter", " mm")
+    grid_fill = (None if getattr(args, "grid_fill", None) is None
+                 else parse_grid(args.grid_fill, "--grid-fill", "fill"))
+    grid_rest = (None if getattr(args, "grid_restitution", None) is None
+                 else parse_grid(args.grid_restitution, "--grid-restitution", "restitution"))
+    spec, problem, vary, start, rolling, step_rel, opts = design_options(args)
+    beyond = ([v for v in vary if v in EXTRA or v in MIXED]
+              or (["a two-size bed"] if "diameter2" in start else []))
+    if args.compare_bruteforce and beyond:
+        raise ValueError("--compare-bruteforce: the grid spans --grid-mm × --grid-fill × "
+                         "--grid-restitution of one-size beds at the fixed material and hole; a "
+                         f"search over {', '.join(beyond)} has no grid to compare with")
     if args.steps < 1:
         raise ValueError(f"--steps: expected a positive integer, got {args.steps}")
     if args.starts < 1:
@@ -412,12 +493,6 @@ def _run_one(args) -> dict:
         check_plot_path(plot)
         if not args.compare_bruteforce:
             raise ValueError("--plot: draws the search over the brute-force curve; add --compare-bruteforce")
-    step_rel = getattr(args, "step_rel", None)
-    if step_rel is not None and not (math.isfinite(step_rel) and 0 < step_rel < 0.5):
-        raise ValueError(f"--step-rel: expected a relative step in (0, 0.5), got {step_rel}")
-    if step_rel is not None and args.estimator not in ("fd", "spsa"):
-        raise ValueError(f"--step-rel: only the fd and spsa estimators take a step, not {args.estimator!r}")
-    opts = {} if step_rel is None else {"h_rel" if args.estimator == "fd" else "c_rel": step_rel}
     target = getattr(args, "target_stderr", None)
     max_seeds = getattr(args, "max_seeds", 32)
     if target is not None and not (math.isfinite(target) and 0 < target < 1):
@@ -443,8 +518,10 @@ def _run_one(args) -> dict:
             clear_owned(args.out, OPTIMIZE_FILES)
         log_file = os.path.join(args.out, "iterates.jsonl")
     transform = getattr(args, "transform", "box")
+    from gearpd_jax import cluster
+
     with cluster.connect(getattr(args, "workers", None), getattr(args, "scheduler", None),
-                         **flags) as client:
+                         workers_flag="--workers", scheduler_flag="--scheduler") as client:
         return _run(args, spec, problem, start, vary, grid, grid_fill, grid_rest, opts, target,
                     max_seeds, step_rel, rolling, log_file, transform, plot, confirm, client)
 

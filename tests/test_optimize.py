@@ -320,6 +320,30 @@ def test_cli_step_rel_reaches_the_estimator_and_is_checked(monkeypatch, capsys):
         assert "--step-rel" in capsys.readouterr().err and len(seen) == n  # refused before any run
 
 
+def test_cli_estimator_options_reach_the_search(monkeypatch, capsys):
+    """The windowed and spsa estimators' own options reach every estimate of the search, and
+    an option of another estimator is refused before the search starts."""
+    seen = []
+
+    def spy(name, spec, x, vary, problem=None, **opts):
+        seen.append(opts)
+        return _corner_estimate(name, spec, x, vary)
+
+    monkeypatch.setattr(search_mod, "estimate_gradient", spy)
+    monkeypatch.setattr(search_mod, "evaluate_design", _fake_eval)
+    base = ["--excitation", "sine", "--seeds", "2", "--no-progress", "--vary", "diameter", "--json",
+            "--steps", "1"]
+    assert optimize_main(base + ["--estimator", "windowed", "--window-start", "transported",
+                                 "--windows", "2"]) == 0
+    assert seen[-1] == {"start": "transported", "windows": 2}
+    assert optimize_main(base + ["--estimator", "spsa", "--directions", "8"]) == 0
+    assert seen[-1] == {"directions": 8}
+    capsys.readouterr()
+    n = len(seen)
+    assert optimize_main(base + ["--window-start", "transported"]) == 2  # fd
+    assert "--window-start" in capsys.readouterr().err and len(seen) == n
+
+
 def test_box_step_that_just_reaches_a_bound_lands_on_it(monkeypatch):
     """From 20 % of the range a first Adam step of 0.2 ends ~1e-8 short of the bound (Adam's
     eps); the projection puts it on the bound, so the corner design is the cached one."""

@@ -235,6 +235,9 @@ def make_parser() -> argparse.ArgumentParser:
     from gearpd_jax.cli import design as _cli_design  # noqa: PLC0415
 
     _cli_design.add_subparsers(sub)
+    from gearpd_jax.cli import gradient as _cli_gradient  # noqa: PLC0415
+
+    _cli_gradient.add_subparsers(sub)
     from gearpd_jax.cli import cases as _cli_cases  # noqa: PLC0415
 
     _cli_cases.add_subparsers(sub)
