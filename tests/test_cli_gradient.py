@@ -47,7 +47,8 @@ def test_json_is_the_library_estimate_at_the_options_design(capsys):
 def _spy(seen):
     def fake(name, spec, x, vary, problem=None, **opts):
         seen.append({"name": name, "x": tuple(x), "vary": tuple(vary), "opts": opts,
-                     "problem": problem, "seeds": spec.seeds, "rpm": spec.rpm})
+                     "problem": problem, "seeds": spec.seeds, "rpm": spec.rpm,
+                     "config": spec.config})
         k = len(vary)
         return GradientEstimate(2e-4, np.arange(1.0, k + 1), np.full(k, 0.1), 1.5, name,
                                 tuple(vary), settle_s=0.05, n_particles=57.0)
@@ -65,12 +66,13 @@ def test_each_estimators_options_reach_it(monkeypatch, capsys, extra, name, opts
     seen = []
     monkeypatch.setattr(est_mod, "estimate_gradient", _spy(seen))
     argv = ["gradient", *SMALL, "--seeds", "3", "--rpm", "900", "--fill", "0.5", "--vary",
-            "diameter,friction", "--json", *extra]
+            "diameter,friction", "--preset", "xiao2016", "--json", *extra]
     assert cli.main(argv) == 0
     out = json.loads(capsys.readouterr().out)
     (call,) = seen
     assert call["name"] == name and call["vary"] == ("diameter", "friction")
     assert call["x"] == (4.0, 0.5, 0.7, 0.3) and call["seeds"] == (0, 1, 2) and call["rpm"] == 900
+    assert call["config"]["gear_preset"] == "xiao2016"
     assert {k: v for k, v in call["opts"].items() if k != "client"} == opts
     assert ("client" in call["opts"]) == (name == "spsa")  # fd and spsa may run on a cluster
     assert out["gradient"] == {"diameter": 1.0, "friction": 2.0}

@@ -113,7 +113,7 @@ def test_sweep_rows_carry_the_law_and_fill_basis(monkeypatch, tmp_path):
     # a file without the columns: its rows are hertz / bulk
     old = tmp_path / "old.csv"
     rows = _rows(out)
-    keep = [c for c in sweep_mod.COLUMNS if c not in ("law", "fill_basis")]
+    keep = [c for c in sweep_mod.COLUMNS if c not in ("law", "fill_basis", "gear_preset")]
     with open(old, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=keep, extrasaction="ignore")
         w.writeheader()
@@ -121,6 +121,10 @@ def test_sweep_rows_carry_the_law_and_fill_basis(monkeypatch, tmp_path):
     assert sweep_mod.sweep(str(old), [600], [4], **quiet) == [] and len(calls) == 2
     with pytest.raises(ValueError, match="^out_path: .* has no 'law' column"):
         sweep_mod.sweep(str(old), [600], [4], config={"law": "table4"}, **quiet)
+    # the gear preset is a model column too: another preset is its own case
+    sweep_mod.sweep(str(out), [600], [4], config={"gear_preset": "xiao2016"}, **quiet)
+    assert len(calls) == 3 and _rows(out)[-1]["gear_preset"] == "xiao2016"
+    assert [r["gear_preset"] for r in _rows(out)] == ["physical", "physical", "xiao2016"]
 
 
 def test_bad_input_names_the_argument(tmp_path):

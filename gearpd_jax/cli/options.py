@@ -145,8 +145,8 @@ def add_cluster_arguments(p) -> None:
 
 
 def add_model_arguments(p: argparse.ArgumentParser) -> None:
-    """``--config``, ``--law``, ``--fill-basis`` and ``--material`` (the model choices of
-    ``gearpd simulate``)."""
+    """``--config``, ``--law``, ``--fill-basis``, ``--material`` and ``--preset`` (the model
+    choices of ``gearpd simulate``)."""
     p.add_argument("--config", metavar="FILE.toml", default=None,
                    help="model keys from a TOML file as gearpd simulate reads it, or a shipped "
                    "configuration by name (xiao2016-paper: the paper's model); the design "
@@ -160,6 +160,10 @@ def add_model_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--material", default=None, choices=("steel", "tungsten-alloy", "lead"),
                    help="particle material (density, Young's modulus, Poisson ratio from "
                    "gearpd_jax.config.MATERIALS; the mass budget weighs it) (default steel)")
+    p.add_argument("--preset", dest="gear_preset", default=None, choices=("physical", "xiao2016"),
+                   help="gear model parameters of the mesh excitation: physical (derived from "
+                   "the geometry) or xiao2016 (calibrated to the paper's Adams runs) (default "
+                   "physical)")
 
 
 def model_config(args) -> dict:
@@ -175,7 +179,8 @@ def model_config(args) -> dict:
             raise ValueError(f"--config: {e}") from None
     from gearpd_jax.config import expand_material
 
-    given = {k: getattr(args, k) for k in ("law", "fill_basis") if getattr(args, k, None) is not None}
+    given = {k: getattr(args, k) for k in ("law", "fill_basis", "gear_preset")
+             if getattr(args, k, None) is not None}
     material = getattr(args, "material", None)
     if material is not None:  # the option overrides the file's material values
         cfg = {k: v for k, v in cfg.items() if k not in ("density", "youngs_modulus", "poisson")}

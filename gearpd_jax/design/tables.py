@@ -12,11 +12,11 @@ import numpy as np
 COLUMNS = ("rpm", "diameter_mm", "fill", "restitution", "load_class", "excitation", "holes",
            "seeds", "settle_s", "duration_s", "dissipated_J", "dissipated_per_cycle_J",
            "stderr_per_cycle_J", "n_particles", "n_slots", "wall_time_s", "status",
-           "n_requested", "dt_s", "settle_used_s", "steady", "law", "fill_basis")
+           "n_requested", "dt_s", "settle_used_s", "steady", "law", "fill_basis", "gear_preset")
 KEY = ("rpm", "diameter_mm", "fill", "restitution", "load_class", "excitation", "holes", "seeds",
-       "settle_s", "duration_s", "law", "fill_basis")
+       "settle_s", "duration_s", "law", "fill_basis", "gear_preset")
 # model choices a file written before they were columns holds at their defaults
-MODEL_DEFAULTS = {"law": "hertz", "fill_basis": "bulk"}
+MODEL_DEFAULTS = {"law": "hertz", "fill_basis": "bulk", "gear_preset": "physical"}
 
 
 def _key(row) -> tuple:
