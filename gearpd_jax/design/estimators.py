@@ -377,9 +377,6 @@ def _windowed(spec, x, vary, window_blocks=10, windows=4, prep=None, start="froz
     if span < window_blocks:
         raise ValueError(f"window_blocks: {window_blocks} blocks × {windows} windows exceed the "
                          f"{prep.meas_blocks}-block measurement window")
-    settled = eqx.filter_jit(settled_states)
-    advance = eqx.filter_jit(advance_states)
-
     fprep = _forward_mode(prep)
 
     @eqx.filter_jit
@@ -387,25 +384,33 @@ def _windowed(spec, x, vary, window_blocks=10, windows=4, prep=None, start="froz
         return jax.jacfwd(lambda xv: window_objective(fprep, x.at[idx].set(xv), states,
                                                       window_blocks, False, start))(x[idx])  # (S, k)
 
-    s0 = settled(prep, x)
-    jax.block_until_ready(window_grad(x, s0))  # compile
-    jax.block_until_ready(advance(prep, x, s0, span))
+    # compiled ahead of their runs, so that every run counts once and no compilation is timed
+    settled = eqx.filter_jit(settled_states).lower(prep, x).compile()
     t0 = time.perf_counter()
-    states = settled(prep, x)
+    states = jax.block_until_ready(settled(prep, x))
+    t_primal = time.perf_counter() - t0
+    grad_c = window_grad.lower(x, states).compile()
+    advance = eqx.filter_jit(advance_states).lower(prep, x, states, span).compile()
     per_window = []
+    t_tangent = 0.0
     for _ in range(windows):
-        per_window.append(np.asarray(window_grad(x, states)))
-        states, res = advance(prep, x, states, span)
+        t0 = time.perf_counter()
+        per_window.append(np.asarray(grad_c(x, states)))
+        t1 = time.perf_counter()
+        states, res = jax.block_until_ready(advance(prep, x, states, span))
+        t_tangent += t1 - t0
+        t_primal += time.perf_counter() - t1
         check_bad(res.bad, "windowed gradient")
     total = np.asarray(res.dissipated).sum(axis=1)  # the ledger accumulates since settling
-    elapsed = time.perf_counter() - t0
     scale = prep.meas_blocks / window_blocks
     g_seed = per_cycle(prep, np.mean(per_window, axis=0) * scale)  # (S, k)
     # measured over windows·span blocks; rescaled to the full window
     value = float(per_cycle(prep, total.mean() * prep.meas_blocks / (windows * span)))
     n = g_seed.shape[0]
     se = g_seed.std(axis=0, ddof=1) / math.sqrt(n) if n > 1 else np.full(len(vary), np.nan)
-    cost = elapsed / _forward_time(prep, x)
+    # the primal runs (the settle, then windows·span = the window's blocks up to rounding) are
+    # one forward evaluation: the cost is the whole pass over them
+    cost = (t_primal + t_tangent) / t_primal
     return GradientEstimate(value, g_seed.mean(axis=0), se, cost, "windowed", tuple(vary),
                             samples=np.asarray(g_seed), settle_s=prep.settle_s,
                             capped=_capped(prep, x))
