@@ -87,11 +87,11 @@ def add_design_arguments(p: argparse.ArgumentParser) -> None:
                         "4.5 mm; the paper's 15 mm holes at 30 mm leave 12.5, 10.9 and 8.0 mm)")
     p.add_argument("--json", action="store_true", help="only the result object on stdout")
     p.add_argument("--diameter-mm", type=float, default=5.0,
-                   help="start diameter, mm, within 1–9 (default 5)")
+                   help="design / start diameter, mm, within 1–9 (default 5)")
     p.add_argument("--fill", type=float, default=0.6,
-                   help="start / fixed filling rate ψ, within 0.2–0.95 (default 0.6)")
+                   help="design / start filling rate ψ, within 0.2–0.95 (default 0.6)")
     p.add_argument("--restitution", type=float, default=0.7,
-                   help="start / fixed coefficient of restitution, within 0.3–0.95 (default 0.7)")
+                   help="design / start coefficient of restitution, within 0.3–0.95 (default 0.7)")
     p.add_argument("--friction", type=float, default=None,
                    help="sliding friction coefficient μ, fixed unless varied (default 0.3)")
     p.add_argument("--rolling-friction", type=float, default=None,
@@ -130,20 +130,20 @@ def add_design_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--duration", type=float, default=0.01, help="measurement window, s (default 0.01)")
     p.add_argument("--excitation", default=None, help="gear (default), sine or none")
     p.add_argument("--hole-depth-mm", type=float, default=None,
-                   help="start / fixed hole depth, mm, within 6–30 when varied (default 30)")
+                   help="design / start hole depth, mm, within 6–30 when varied (default 30)")
     p.add_argument("--hole-diameter-mm", type=float, default=None,
-                   help="start / fixed hole diameter, mm, within 6–40 when varied (default 15)")
+                   help="design / start hole diameter, mm, within 6–40 when varied (default 15)")
     p.add_argument("--hole-radius-mm", type=float, default=None,
-                   help="start / fixed pitch radius of the hole centre, mm, within 15–50 when "
+                   help="design / start pitch radius of the hole centre, mm, within 15–50 when "
                         "varied as pitch_radius (default 30)")
     p.add_argument("--diameter2-mm", type=float, default=None,
-                   help="a two-size bed: start / fixed second diameter, mm, within 1–9 (needed "
+                   help="a two-size bed: design / start second diameter, mm, within 1–9 (needed "
                         "with --mix or --vary …,diameter2,mix)")
     p.add_argument("--mix", type=float, default=None,
-                   help="a two-size bed: start / fixed number fraction of the --diameter2-mm "
+                   help="a two-size bed: design / start number fraction of the --diameter2-mm "
                         "spheres, within 0–0.95 (default 0.5 when mix is varied)")
     p.add_argument("--density", type=float, default=None, metavar="KG_M3",
-                   help="start / fixed particle density, kg/m³, within 2 000–19 000 when varied "
+                   help="design / start particle density, kg/m³, within 2 000–19 000 when varied "
                         "(Young's modulus and Poisson ratio stay the --material's; default: "
                         "the material's, 7 850 for steel)")
     add_model_arguments(p)

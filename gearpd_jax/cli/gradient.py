@@ -126,7 +126,8 @@ def add_subparsers(subparsers) -> None:
         "gradient", help="one gradient estimate of the design objective",
         description="Estimate the gradient of the ensemble-mean objective (default: the "
                     "dissipation per mesh cycle, J) with respect to the --vary design variables "
-                    "at the design point given by the options, with its standard error, cost in "
+                    "at the design point the options give (their design / start values; a "
+                    "variable not varied is held there too), with its standard error, cost in "
                     "simulation-equivalents and wall time.")
     add_design_arguments(p)
     p.set_defaults(func=_cmd_gradient)
