@@ -28,6 +28,9 @@ setup_jax()  # float64 and the XLA:CPU flag the engine was measured with
 def main(argv=None):
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("rows", nargs="+", help="rows files or glob patterns")
+    p.add_argument("--min-seeds", type=int, default=1,
+                   help="rank only diameters with at least this many seeds (the others are "
+                        "listed as not ranked); default 1: every diameter")
     a = p.parse_args(argv)
     rows = {json.dumps(r["config"], sort_keys=True): r for r in gp.read_cases(a.rows)}
     groups = collections.defaultdict(list)
@@ -39,24 +42,33 @@ def main(argv=None):
         print("| d (mm) | N | J per mesh cycle (mean ± s.e.) | seeds | settle (s) | steady windows |"
               " wall per case (s) |")
         print("|---|---|---|---|---|---|---|")
-        stats = {}
+        stats, nseeds = {}, {}
         for k, rs in sorted(groups.items()):
             if k[:3] != op:
                 continue
             x = np.array([r["dissipated_per_cycle_J"] for r in rs])
             se = x.std(ddof=1) / math.sqrt(len(x)) if len(x) > 1 else math.nan
             stats[k[3]] = (x.mean(), se)
+            nseeds[k[3]] = len(x)
             st = [r["steady"] for r in rs]
             ts = [r["settle_s"] for r in rs]
             print(f"| {k[3]:g} | {rs[0]['n_particles']} | {x.mean():.3g} ± {se:.2g} | {len(x)} | "
                   f"{min(ts):.3f}–{max(ts):.3f} | {sum(1 for v in st if v)}/{len(st)} | "
                   f"{np.mean([r['wall_time_s'] for r in rs]):.0f} |")
-        best = max(stats, key=lambda d: stats[d][0])
-        bm, bs = stats[best]
-        tied = [d for d, (m, s) in stats.items()
+        ranked = {d: v for d, v in stats.items() if nseeds[d] >= a.min_seeds}
+        if not ranked:
+            print(f"\nno diameter with {a.min_seeds} or more seeds: not ranked")
+            continue
+        best = max(ranked, key=lambda d: ranked[d][0])
+        bm, bs = ranked[best]
+        tied = [d for d, (m, s) in ranked.items()
                 if d != best and not (abs(bm - m) > 2 * math.hypot(bs, s))]
-        print(f"\nbest {best:g} mm; tied within 2 combined s.e. (or one seed): "
-              f"{', '.join(f'{d:g}' for d in tied) or 'none'}")
+        left = sorted(set(stats) - set(ranked))
+        rule = "tied within 2 combined s.e." + (" (or one seed)" if a.min_seeds <= 1 else "")
+        print(f"\nbest {best:g} mm; {rule}: "
+              f"{', '.join(f'{d:g}' for d in tied) or 'none'}"
+              + (f"; not ranked (fewer than {a.min_seeds} seeds): {', '.join(f'{d:g}' for d in left)}"
+                 if left else ""))
 
 
 if __name__ == "__main__":

@@ -37,9 +37,9 @@
 # a JSON-lines file and resumes from it. Parts of it: `GEARPD_DIAMETERS_MM="2,3"`,
 # `GEARPD_SEED_LIST="0,2"` (one process per seed list on a multi-core machine),
 # `GEARPD_ROWS_OUT=rows.jsonl` (the rows file, default none); `GEARPD_ROWS_IN="dir/*.jsonl"`
-# draws such files without simulating (the recorded run: `benchmarks/results/dissipation/`).
-# Measured run time: `docs/results.md` §4 (for the earlier 20 ms settle and two-period window:
-# the full setting has not been run at steady state yet).
+# draws such files without simulating (the recorded run at steady state:
+# `benchmarks/results/dissipation_steady_2026-12-22/`). Measured run time and results:
+# `docs/results.md` §4a (2–5 mm: 3 307 s summed over the 104 cases; 1 mm costs 15–25 min a case).
 
 # %%
 import os
