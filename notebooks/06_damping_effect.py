@@ -35,12 +35,11 @@
 # (seeds 0…n−1) or `GEARPD_SEED_LIST="1"` (one process per seed on a multi-core machine),
 # `GEARPD_ROWS_OUT=rows.jsonl` (`gp.run_cases`' rows file: each case's summary appended as it
 # finishes; a rerun resumes from it); `GEARPD_ROWS_IN="dir/*.json*"` draws such files without
-# simulating (the recorded run: `benchmarks/results/damping/`). The same cases from the command
-# line: `gearpd cases` (docs/results.md §6). Measured with the
-# native kernel on the 2-core machine, two processes at a time (`docs/results.md` §6; with the
-# earlier 20 ms settle — not yet re-run at steady state): 1 mm
-# 12.7–13.7 min per seed, 2–5 mm 3.5–6.5 min per seed — ≈ 70 min of one core for the whole
-# setting. Seed 3's packing cannot place ten 5 mm spheres: those cases are skipped (printed).
+# simulating (the recorded run at steady state: `benchmarks/results/damping_steady_2026-12-22/`).
+# The same cases from the command line: `gearpd cases` (docs/results.md §6). Measured on the
+# 2-core machine beside two other runs (`docs/results.md` §6a): 2–5 mm, 96 cases, 2 614 s summed
+# (6–159 s a case); 1 mm costs 15–25 min a case. A seed whose packing cannot place the bed is
+# skipped (printed).
 
 # %%
 import os
