@@ -26,6 +26,8 @@ import subprocess
 import sys
 import time
 
+from gearpd_jax.outputs import check_result_file
+
 
 def _runs(text):
     out = []
@@ -52,6 +54,8 @@ def main(argv=None) -> int:
     p.add_argument("--out", default=None, help="result JSON (default: DIR/estimator_cost.json)")
     a = p.parse_args(argv)
     runs = _runs(a.estimators)
+    path = a.out or os.path.join(a.reference, "estimator_cost.json")
+    check_result_file(path)  # before the runs, not after them
     with open(os.path.join(a.reference, "summary.json")) as fh:
         ref = json.load(fh)
     case = ref["case"]
@@ -99,7 +103,6 @@ def main(argv=None) -> int:
         print(f"{r['label']:<22} {r['wall_s']:9.0f} {r['wall_process_s']:8.0f} "
               f"{r['cost_simulation_equivalents']:7.3g} {r['wall_s_per_member_equivalent']:11.1f}"
               f" {ratio:9.2f}  {errs}")
-    path = a.out or os.path.join(a.reference, "estimator_cost.json")
     with open(path, "w") as fh:
         json.dump({"case": case, "vary": a.vary.split(","), "seeds": a.seeds, "runs": rows,
                    "command": " ".join(["benchmarks/estimator_cost.py", *(argv or sys.argv[1:])]),

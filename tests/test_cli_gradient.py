@@ -108,3 +108,11 @@ def test_bad_input_is_refused_naming_the_option(monkeypatch, capsys, extra, flag
     err = capsys.readouterr().err
     assert rc == 2 and flag in err, err
     assert seen == []  # refused before any estimate
+
+
+def test_every_design_variable_has_a_unit():
+    """Every variable --vary accepts has the unit the JSON's ``units`` divides by."""
+    from gearpd_jax.cli.gradient import VARIABLE_UNITS
+    from optimize._cli import VARY
+
+    assert set(VARIABLE_UNITS) == set(VARY)

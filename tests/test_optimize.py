@@ -299,18 +299,29 @@ def test_cli_transform_and_learning_rate_options(monkeypatch, tmp_path, capsys):
         optimize_main(base + ["--transform", "tanh"])
 
 
-def test_cli_step_rel_reaches_the_estimator_and_is_checked(monkeypatch, capsys):
+# a one-step CLI search on the sine shaker, its designs evaluated by _fake_eval
+_SPY_BASE = ["--excitation", "sine", "--seeds", "2", "--no-progress", "--vary", "diameter", "--json",
+             "--steps", "1"]
+
+
+def _spy_estimator(monkeypatch) -> list:
+    """Replace the search's estimator by one that records its options (returned list) and
+    asserts it gets the CLI's one-point dissipation problem."""
     seen = []
 
     def spy(name, spec, x, vary, problem=None, **opts):
-        assert problem is not None and problem.plain  # the CLI's one-point dissipation problem
+        assert problem is not None and problem.plain
         seen.append(opts)
         return _corner_estimate(name, spec, x, vary)
 
     monkeypatch.setattr(search_mod, "estimate_gradient", spy)
     monkeypatch.setattr(search_mod, "evaluate_design", _fake_eval)
-    base = ["--excitation", "sine", "--seeds", "2", "--no-progress", "--vary", "diameter", "--json",
-            "--steps", "1"]
+    return seen
+
+
+def test_cli_step_rel_reaches_the_estimator_and_is_checked(monkeypatch, capsys):
+    seen = _spy_estimator(monkeypatch)
+    base = _SPY_BASE
     assert optimize_main(base) == 0
     assert json.loads(capsys.readouterr().out)["step_rel"] == 0.05 and seen[-1] == {}
     assert optimize_main(base + ["--step-rel", "0.1"]) == 0
@@ -327,16 +338,8 @@ def test_cli_step_rel_reaches_the_estimator_and_is_checked(monkeypatch, capsys):
 def test_cli_estimator_options_reach_the_search(monkeypatch, capsys):
     """The windowed and spsa estimators' own options reach every estimate of the search, and
     an option of another estimator is refused before the search starts."""
-    seen = []
-
-    def spy(name, spec, x, vary, problem=None, **opts):
-        seen.append(opts)
-        return _corner_estimate(name, spec, x, vary)
-
-    monkeypatch.setattr(search_mod, "estimate_gradient", spy)
-    monkeypatch.setattr(search_mod, "evaluate_design", _fake_eval)
-    base = ["--excitation", "sine", "--seeds", "2", "--no-progress", "--vary", "diameter", "--json",
-            "--steps", "1"]
+    seen = _spy_estimator(monkeypatch)
+    base = _SPY_BASE
     assert optimize_main(base + ["--estimator", "windowed", "--window-start", "transported",
                                  "--windows", "2"]) == 0
     assert seen[-1] == {"start": "transported", "windows": 2}
