@@ -174,7 +174,14 @@ def summarize(out_dir):
             "fill_capped": r.get("fill_capped", False), "seed": c.get("seed"),
             "dissipated_per_cycle_J": r["dissipated_per_cycle_J"], "steady": r.get("steady"),
             "settle_s": r.get("settle_s"), "energy_balance_rel_error": r["energy_balance_rel_error"],
-            "wall_time_s": r["wall_time_s"]})
+            "wall_time_s": r["wall_time_s"],
+            # Eq. 17 on the carrier (the row holds the fraction 1 − a_p²/a_e²; here in %), its
+            # start and whether its own window was stationary
+            "De_percent": (100.0 * r["carrier"]["De"]
+                           if (r.get("carrier") or {}).get("De") is not None else None),
+            # rows recorded before the carrier had a start option started it at rest
+            "carrier_start": (r["carrier"].get("start", "rest") if r.get("carrier") else None),
+            "carrier_steady": (r.get("carrier") or {}).get("steady")})
         groups.setdefault((lv, r["rpm"], r["load_class"]), {}).setdefault(
             r["diameter_mm"], []).append(case_rows[-1])
     summary = []
@@ -193,6 +200,13 @@ def summarize(out_dir):
                           "max_energy_balance_rel_error": max(q["energy_balance_rel_error"]
                                                               for q in by_d[d]),
                           "wall_time_s_mean": float(np.mean([q["wall_time_s"] for q in by_d[d]]))})
+            de = np.array([q["De_percent"] for q in by_d[d] if q["De_percent"] is not None])
+            if de.size:
+                per_d[-1].update({
+                    "De_percent": float(de.mean()),
+                    "De_stderr_percent": float(de.std(ddof=1) / math.sqrt(de.size)) if de.size > 1 else math.nan,
+                    "carrier_start": sorted({str(q["carrier_start"]) for q in by_d[d]}),
+                    "carrier_steady_windows": sum(1 for q in by_d[d] if q["carrier_steady"])})
         best, tied = best_and_tied(stats)
         summary.append({"level": lv, "factor": LEVELS[lv][0], "overrides": LEVELS[lv][1],
                         "rpm": rpm, "load_class": lc, "per_diameter": per_d,
@@ -212,8 +226,10 @@ def hole_acceleration(preset, rpm, load_class, hole_radius_mm=30.0, t0=0.1, t1=0
     from gearpd_jax.simulation import make_excitation
 
     cfg = gp.SimulationConfig(gear_preset=preset, rpm=rpm, load_class=load_class)
-    exc = make_excitation(cfg, t1 + 0.01)
     import jax
+    import jax.numpy as jnp
+
+    exc = jax.tree.map(jnp.asarray, make_excitation(cfg, t1 + 0.01))  # host tables to device
 
     t = np.arange(t0, t1, 1e-5)
     alpha = np.asarray(jax.vmap(lambda ti: exc.kinematics(ti).alpha)(t))
@@ -276,6 +292,19 @@ def markdown(res) -> str:
                          f"{', '.join(str(n) for n in p['n_particles'])} | {p['seeds']} | "
                          f"{p['steady_windows']}/{p['seeds']} | {'yes' if p['fill_capped'] else 'no'} | "
                          f"{p['max_energy_balance_rel_error']:.1e} | {p['wall_time_s_mean']:.0f} |")
+    de_rows = [(s, p) for s in res["summary"] for p in s["per_diameter"] if "De_percent" in p]
+    if de_rows:
+        lines += ["", "De on the carrier (Eq. 17, %), mean ± s.e.:", "",
+                  "| level | rpm | carrier start | " + " | ".join(f"{d:g} mm" for d in ds) + " |",
+                  "|---|---|---|" + "---|" * len(ds)]
+        for s in res["summary"]:
+            by = {p["diameter_mm"]: p for p in s["per_diameter"] if "De_percent" in p}
+            if not by:
+                continue
+            starts = sorted({st for p in by.values() for st in p["carrier_start"]})
+            cells = [f"{by[d]['De_percent']:+.3g} ± {by[d]['De_stderr_percent']:.2g}" if d in by else "—"
+                     for d in ds]
+            lines.append(f"| {s['level']} | {s['rpm']:g} | {', '.join(starts)} | " + " | ".join(cells) + " |")
     return "\n".join(lines)
 
 

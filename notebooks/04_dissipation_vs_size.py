@@ -250,8 +250,9 @@ assert np.all(np.isfinite(stats["mean"]))
 # here: the paper's 15 × 30 mm hole, ψ 0.6, 600 rpm, load class 4, the `xiao2016` excitation,
 # settled until stationary, one revolution measured, 4 seeds (more where the beds are bistable).
 # `base` is the library's default model; `paper` the paper's stated choices
-# (`--config xiao2016-paper`: Table 4's coefficients, Eq. 1's frame, the equivalent carrier, the
-# solid filling-rate basis, μ_r 0.01, G 77 GPa); `law=table4` changes the law alone.
+# (`--config xiao2016-paper`: Table 4's coefficients, Eq. 1's frame, the equivalent carrier on its
+# periodic response, the solid filling-rate basis, μ_r 0.01, G 77 GPa; its rows are the
+# periodic-start re-measurement); `law=table4` changes the law alone.
 
 # %%
 import pathlib  # noqa: E402
@@ -259,8 +260,12 @@ import pathlib  # noqa: E402
 ROOT = pathlib.Path(__file__).resolve().parent.parent if "__file__" in globals() else pathlib.Path.cwd().parent
 MF = pathlib.Path(os.environ.get("GEARPD_MODEL_FORM_IN",
                                  ROOT / "benchmarks" / "results" / "model_form_2026-12-17"))
+MF_CARRIER = pathlib.Path(os.environ.get(
+    "GEARPD_MODEL_FORM_CARRIER_IN", ROOT / "benchmarks" / "results" / "model_form_carrier_periodic_2026-12-22"))
 mf_rows = [r for r in gp.read_cases(sorted(MF.glob("rows_*.jsonl")))
-           if r["tag"] in ("base", "law=table4", "paper") and r["rpm"] == 600]
+           if r["tag"] in ("base", "law=table4") and r["rpm"] == 600]
+mf_rows += [r for r in gp.read_cases(sorted(MF_CARRIER.glob("rows_paper.jsonl")))
+            if r["rpm"] == 600 and r["carrier"]["start"] == "periodic"]
 fig = gp.plot.plot_dissipation_sweep(mf_rows, x="diameter_mm", by="tag", quantity="per_cycle",
                                 title="the paper's model beside the default (600 rpm, class 4)")
 fig.savefig(os.path.join(OUT, "04_paper_model_vs_default.png"), dpi=110)

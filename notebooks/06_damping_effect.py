@@ -166,20 +166,22 @@ print("600 rpm: " + ", ".join(f"{d:g} mm De = {100 * m:+.1f} %" for d, m in zip(
 
 # %% [markdown]
 # ## The paper's model beside the default (the model-form study)
-# De from the recorded rows of `benchmarks/model_form.py` (docs/model-form.md), not simulated
-# here, measured with the carrier started at rest (before the periodic start): the paper's 15 × 30 mm hole, ψ 0.6, load class 4, the `xiao2016` excitation, settled
-# until stationary, one revolution measured, 4 seeds. `carrier=on`: the default model with the
-# hole on the equivalent carrier; `paper`: the paper's stated choices
-# (`--config xiao2016-paper`), which include the carrier.
+# De from the recorded rows of `benchmarks/model_form.py` (docs/model-form.md, "The carrier levels
+# from the periodic start"), not simulated here: the paper's 15 × 30 mm hole, ψ 0.6, load class 4,
+# the `xiao2016` excitation, the carrier on its periodic response, settled until stationary, one
+# revolution measured, 4 seeds. `carrier=on`: the default model with the hole on the equivalent
+# carrier; `paper`: the paper's stated choices (`--config xiao2016-paper`), which include the
+# carrier; `paper_frame=full`: the same choices in the full rotating frame.
 
 # %%
 import pathlib  # noqa: E402
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent if "__file__" in globals() else pathlib.Path.cwd().parent
-MF = pathlib.Path(os.environ.get("GEARPD_MODEL_FORM_IN",
-                                 ROOT / "benchmarks" / "results" / "model_form_2026-12-17"))
+MF = pathlib.Path(os.environ.get(
+    "GEARPD_MODEL_FORM_CARRIER_IN", ROOT / "benchmarks" / "results" / "model_form_carrier_periodic_2026-12-22"))
 mf_rows = [r for r in gp.read_cases(sorted(MF.glob("rows_*.jsonl")))
-           if r["tag"] in ("carrier=on", "paper")]
+           if r["tag"] in ("carrier=on", "paper", "paper_frame=full")]
+assert all(r["carrier"]["start"] == "periodic" for r in mf_rows)
 for (tag, rpm), st in sorted(gp.design.aggregate(mf_rows, "diameter_mm", "carrier.De", ("tag", "rpm")).items()):
     ref = _paper.EXPERIMENT_DE.get(int(rpm))
     print(f"{tag}, {rpm:g} rpm: " + ", ".join(
