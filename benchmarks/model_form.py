@@ -154,6 +154,14 @@ def best_and_tied(stats):
     return best, tied
 
 
+def _mean_se(values):
+    """Mean and standard error of the mean (NaN for one value)."""
+    import numpy as np
+
+    x = np.asarray(values, dtype=float)
+    return float(x.mean()), (float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else math.nan)
+
+
 def summarize(out_dir):
     import numpy as np
 
@@ -164,6 +172,7 @@ def summarize(out_dir):
     case_rows, groups = [], {}
     for r in rows:
         c = r["config"]
+        car = r.get("carrier") or {}
         lv = r.get("tag")
         if lv not in LEVELS:
             continue
@@ -177,11 +186,10 @@ def summarize(out_dir):
             "wall_time_s": r["wall_time_s"],
             # Eq. 17 on the carrier (the row holds the fraction 1 − a_p²/a_e²; here in %), its
             # start and whether its own window was stationary
-            "De_percent": (100.0 * r["carrier"]["De"]
-                           if (r.get("carrier") or {}).get("De") is not None else None),
+            "De_percent": 100.0 * car["De"] if car.get("De") is not None else None,
             # rows recorded before the carrier had a start option started it at rest
-            "carrier_start": (r["carrier"].get("start", "rest") if r.get("carrier") else None),
-            "carrier_steady": (r.get("carrier") or {}).get("steady")})
+            "carrier_start": car.get("start", "rest") if car else None,
+            "carrier_steady": car.get("steady")})
         groups.setdefault((lv, r["rpm"], r["load_class"]), {}).setdefault(
             r["diameter_mm"], []).append(case_rows[-1])
     summary = []
@@ -189,22 +197,20 @@ def summarize(out_dir):
                                                                        kv[0][1], kv[0][2])):
         stats, per_d = {}, []
         for d in sorted(by_d):
-            x = np.array([q["dissipated_per_cycle_J"] for q in by_d[d]])
-            se = float(x.std(ddof=1) / math.sqrt(x.size)) if x.size > 1 else math.nan
-            stats[d] = (float(x.mean()), se)
+            mean, se = stats[d] = _mean_se([q["dissipated_per_cycle_J"] for q in by_d[d]])
             per_d.append({"diameter_mm": d, "n_particles": sorted({q["n_particles"] for q in by_d[d]}),
-                          "seeds": int(x.size), "dissipated_per_cycle_J": float(x.mean()),
+                          "seeds": len(by_d[d]), "dissipated_per_cycle_J": mean,
                           "stderr_per_cycle_J": se,
                           "steady_windows": sum(1 for q in by_d[d] if q["steady"]),
                           "fill_capped": any(q["fill_capped"] for q in by_d[d]),
                           "max_energy_balance_rel_error": max(q["energy_balance_rel_error"]
                                                               for q in by_d[d]),
                           "wall_time_s_mean": float(np.mean([q["wall_time_s"] for q in by_d[d]]))})
-            de = np.array([q["De_percent"] for q in by_d[d] if q["De_percent"] is not None])
-            if de.size:
+            de = [q["De_percent"] for q in by_d[d] if q["De_percent"] is not None]
+            if de:
+                de_mean, de_se = _mean_se(de)
                 per_d[-1].update({
-                    "De_percent": float(de.mean()),
-                    "De_stderr_percent": float(de.std(ddof=1) / math.sqrt(de.size)) if de.size > 1 else math.nan,
+                    "De_percent": de_mean, "De_stderr_percent": de_se,
                     "carrier_start": sorted({str(q["carrier_start"]) for q in by_d[d]}),
                     "carrier_steady_windows": sum(1 for q in by_d[d] if q["carrier_steady"])})
         best, tied = best_and_tied(stats)
@@ -292,8 +298,7 @@ def markdown(res) -> str:
                          f"{', '.join(str(n) for n in p['n_particles'])} | {p['seeds']} | "
                          f"{p['steady_windows']}/{p['seeds']} | {'yes' if p['fill_capped'] else 'no'} | "
                          f"{p['max_energy_balance_rel_error']:.1e} | {p['wall_time_s_mean']:.0f} |")
-    de_rows = [(s, p) for s in res["summary"] for p in s["per_diameter"] if "De_percent" in p]
-    if de_rows:
+    if any("De_percent" in p for s in res["summary"] for p in s["per_diameter"]):
         lines += ["", "De on the carrier (Eq. 17, %), mean ± s.e.:", "",
                   "| level | rpm | carrier start | " + " | ".join(f"{d:g} mm" for d in ds) + " |",
                   "|---|---|---|" + "---|" * len(ds)]

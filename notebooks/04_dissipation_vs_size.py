@@ -264,8 +264,9 @@ MF_CARRIER = pathlib.Path(os.environ.get(
     "GEARPD_MODEL_FORM_CARRIER_IN", ROOT / "benchmarks" / "results" / "model_form_carrier_periodic_2026-12-22"))
 mf_rows = [r for r in gp.read_cases(sorted(MF.glob("rows_*.jsonl")))
            if r["tag"] in ("base", "law=table4") and r["rpm"] == 600]
-mf_rows += [r for r in gp.read_cases(sorted(MF_CARRIER.glob("rows_paper.jsonl")))
-            if r["rpm"] == 600 and r["carrier"]["start"] == "periodic"]
+paper_rows = [r for r in gp.read_cases(sorted(MF_CARRIER.glob("rows_paper.jsonl"))) if r["rpm"] == 600]
+assert paper_rows and all(r["carrier"]["start"] == "periodic" for r in paper_rows)
+mf_rows += paper_rows
 fig = gp.plot.plot_dissipation_sweep(mf_rows, x="diameter_mm", by="tag", quantity="per_cycle",
                                 title="the paper's model beside the default (600 rpm, class 4)")
 fig.savefig(os.path.join(OUT, "04_paper_model_vs_default.png"), dpi=110)
