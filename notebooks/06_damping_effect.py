@@ -37,9 +37,9 @@
 # finishes; a rerun resumes from it); `GEARPD_ROWS_IN="dir/*.json*"` draws such files without
 # simulating (the recorded run at steady state: `benchmarks/results/damping_steady_2026-12-22/`).
 # The same cases from the command line: `gearpd cases` (docs/results.md §6). Measured on the
-# 2-core machine beside two other runs (`docs/results.md` §6a): 2–5 mm, 96 cases, 2 614 s summed
-# (6–159 s a case); 1 mm costs 15–25 min a case. A seed whose packing cannot place the bed is
-# skipped (printed).
+# 2-core machine (`docs/results.md` §6a): 2–5 mm, 96 cases, 2 614 s summed (6–159 s a case,
+# beside two other runs); 1 mm, 24 cases, 276–762 s a case (two processes). A seed whose packing
+# cannot place the bed is skipped (printed).
 
 # %%
 import os
