@@ -163,3 +163,39 @@ def test_target_stderr_adds_seeds_until_met(tmp_path, monkeypatch):
     assert len(rows) == 9 and any("max_seeds 9 reached" in m for m in msgs)
     with pytest.raises(ValueError, match="^target_stderr:"):
         gp.run_cases(cfgs, progress=False, target_stderr=-1)
+
+
+def test_target_stderr_pools_rows_written_before_a_field_existed(tmp_path, monkeypatch):
+    import json
+    import types
+
+    # rows of an older run lack the fields added since; they read as the defaults (as resuming
+    # reads them), so their seeds and the new ones make one ensemble
+    ran = []
+
+    def fake(cfg, **kw):
+        ran.append(cfg.seed)
+        v = (200e-6 if cfg.seed % 3 == 0 else 100e-6) * (1 + 0.01 * cfg.seed)
+        return types.SimpleNamespace(summary={"seed": cfg.seed, "diameter_mm": cfg.diameter_mm,
+                                              "dissipated_per_cycle_J": v,
+                                              "dissipated_J": {"total": v}})
+
+    monkeypatch.setattr(_simulate, "simulate", fake)
+    out = tmp_path / "rows.jsonl"
+    cfgs = [gp.SimulationConfig(**dict(TINY, diameter_mm=3.0), seed=s) for s in range(6)]
+    gp.run_cases(cfgs, out=out, progress=False, log=lambda m: None)
+    rows = [json.loads(line) for line in out.read_text().splitlines()]
+    for r in rows:  # as an older code wrote them
+        del r["config"]["mix"], r["config"]["gear_holes"]
+    out.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    (g,) = gp.design.ensemble_stats(rows)
+    assert g["n"] == 6 and "mix" in g["config"]
+    ran.clear()
+    rows = gp.run_cases(cfgs, out=out, progress=False, log=lambda m: None, target_stderr=0.1,
+                        max_seeds=32)
+    v = np.array([r["dissipated_per_cycle_J"] for r in rows])
+    # the six stored seeds count: the new seeds follow them, as many as 1/√n scaling asks
+    rel6 = v[:6].std(ddof=1) / np.sqrt(6) / v[:6].mean()
+    assert ran and ran[0] == 6 and len(ran) >= int(np.ceil(6 * (rel6 / 0.1) ** 2)) - 6
+    (g,) = gp.design.ensemble_stats(rows, 0.1)
+    assert g["converged"] and g["seeds"] == list(range(g["n"])) and g["n"] == 6 + len(ran)

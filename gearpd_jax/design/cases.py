@@ -205,6 +205,16 @@ def _ensemble_key(config: dict, tag) -> str:
                       default=float)
 
 
+def _full_config(config: dict) -> dict:
+    """A row's config with every field: a row written before a field existed lacks it and reads
+    as its default, as resuming reads it (:func:`case_key`), so that its seeds and a later run's
+    fall in one ensemble. A mapping that is not a config is left as it is."""
+    try:
+        return SimulationConfig.from_dict(config).to_dict()
+    except (TypeError, ValueError):
+        return dict(config)
+
+
 def ensemble_stats(rows, target_stderr: float | None = None) -> list[dict]:
     """The ensembles in ``rows``: rows whose configs (and tags) differ only in ``seed``.
 
@@ -217,10 +227,11 @@ def ensemble_stats(rows, target_stderr: float | None = None) -> list[dict]:
     for r in rows:
         if "config" not in r:
             continue
-        g = groups.setdefault(_ensemble_key(r["config"], r.get("tag")),
-                              {"config": {k: v for k, v in r["config"].items() if k != "seed"},
+        config = _full_config(r["config"])
+        g = groups.setdefault(_ensemble_key(config, r.get("tag")),
+                              {"config": {k: v for k, v in config.items() if k != "seed"},
                                "tag": r.get("tag"), "seeds": [], "values": []})
-        g["seeds"].append(int(r["config"].get("seed", 0)))
+        g["seeds"].append(int(config.get("seed", 0)))
         g["values"].append(_value(r))
     out = []
     for g in groups.values():
