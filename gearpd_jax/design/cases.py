@@ -205,18 +205,11 @@ def _ensemble_key(config: dict, tag) -> str:
                       default=float)
 
 
-def _full_config(config: dict) -> dict:
-    """A row's config with every field: a row written before a field existed lacks it and reads
-    as its default, as resuming reads it (:func:`case_key`), so that its seeds and a later run's
-    fall in one ensemble. A mapping that is not a config is left as it is."""
-    try:
-        return SimulationConfig.from_dict(config).to_dict()
-    except (TypeError, ValueError):
-        return dict(config)
-
-
 def ensemble_stats(rows, target_stderr: float | None = None) -> list[dict]:
     """The ensembles in ``rows``: rows whose configs (and tags) differ only in ``seed``.
+
+    A row's config is read as resuming reads it: a field the row lacks (it was written before
+    the field existed) takes its default, so its seeds and a later run's make one ensemble.
 
     Returns one dict per ensemble, in the order first seen: ``config`` (without ``seed``),
     ``tag``, ``seeds`` (sorted), ``n``, ``mean`` and ``stderr`` of the dissipation per mesh cycle
@@ -227,7 +220,7 @@ def ensemble_stats(rows, target_stderr: float | None = None) -> list[dict]:
     for r in rows:
         if "config" not in r:
             continue
-        config = _full_config(r["config"])
+        config = SimulationConfig.from_dict(r["config"]).to_dict()
         g = groups.setdefault(_ensemble_key(config, r.get("tag")),
                               {"config": {k: v for k, v in config.items() if k != "seed"},
                                "tag": r.get("tag"), "seeds": [], "values": []})
